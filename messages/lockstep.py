@@ -1,0 +1,208 @@
+"""Lockstep wire protocol between the SITL world and each autopilot process.
+
+The world owns simulated time. Over one TCP connection per autopilot (loopback by
+default) it sends TICK frames: "simulated time is now t_us, here are the sensor
+readings your hardware produced since the last tick, and on your CAN bus I have sent
+N frames so far". The autopilot drains its CAN bus up to that count, runs every task
+that is due, and answers DONE with the number of CAN frames it has sent, so that the
+world in turn drains them before it steps physics. That exchange is what makes a
+multi-process run deterministic: nothing depends on scheduling or socket timing.
+
+This is the SITL equivalent of PX4's lockstep simulator API (HIL_SENSOR in,
+HIL_ACTUATOR_CONTROLS out), except that actuators go over the vehicle's CAN bus as on
+the real vehicle, and only the time/sensor/sync part travels here.
+
+Frames are length-prefixed: u32 little-endian payload length, then a payload whose
+first byte is the frame type.
+
+The DONE frame also carries a small "belief" record (the autopilot's navigation
+estimate and mission progress). It is SITL instrumentation for the run log only: a
+real vehicle reports the same through MAVLink telemetry.
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+from dataclasses import dataclass
+
+PROTOCOL_VERSION = 1
+
+FRAME_HELLO = 1
+FRAME_TICK = 2
+FRAME_DONE = 3
+FRAME_BYE = 4
+
+_LEN = struct.Struct("<I")
+# HELLO (autopilot -> world): type, version, vehicle id, CAN sender id, tick period us
+_HELLO = struct.Struct("<BBBIQ")
+# TICK (world -> autopilot): type, seq, t_us, world CAN sender id, world CAN tx count, n readings
+_TICK = struct.Struct("<BIQIIH")
+# one sensor reading: kind, t_us, two values (unused ones are 0.0)
+_READING = struct.Struct("<BQdd")
+# DONE (autopilot -> world): type, seq, CAN tx count, then the belief record
+_DONE = struct.Struct("<BII")
+# belief: north_m, east_m, psi_rad, u_m_s, s_m, path_length_m, cross_track_m, mission_state
+_BELIEF = struct.Struct("<dddddddB")
+_BYE = struct.Struct("<B")
+
+MAX_FRAME_BYTES = 1 << 20
+
+
+class ProtocolError(RuntimeError):
+    """A peer sent something that is not a valid lockstep frame."""
+
+
+class PeerClosed(ConnectionError):
+    """The peer closed the connection (for an autopilot: it exited)."""
+
+
+# Sensor kinds in TICK readings (the navigation hardware the vehicle has).
+SENSOR_POSITION = 1     # value0 north_m, value1 east_m (GNSS / USBL fix)
+SENSOR_HEADING = 2      # value0 psi_rad (AHRS)
+SENSOR_SURGE_SPEED = 3  # value0 u_m_s through water (DVL / speed log)
+SENSOR_YAW_RATE = 4     # value0 r_rad_s (gyro)
+
+# Mission states reported in the belief record.
+MISSION_IDLE = 0
+MISSION_ACTIVE = 1
+MISSION_COMPLETE = 2
+
+
+@dataclass(frozen=True)
+class Hello:
+    vehicle_id: int
+    can_sender_id: int
+    tick_period_us: int
+
+
+@dataclass(frozen=True)
+class SensorSample:
+    kind: int
+    t_us: int
+    value0: float
+    value1: float = 0.0
+
+
+@dataclass(frozen=True)
+class Tick:
+    seq: int
+    t_us: int
+    world_can_sender_id: int
+    world_can_tx_count: int
+    readings: tuple[SensorSample, ...]
+
+
+@dataclass(frozen=True)
+class Belief:
+    north_m: float = 0.0
+    east_m: float = 0.0
+    psi_rad: float = 0.0
+    u_m_s: float = 0.0
+    s_m: float = 0.0
+    path_length_m: float = 0.0
+    cross_track_m: float = 0.0
+    mission_state: int = MISSION_IDLE
+
+
+@dataclass(frozen=True)
+class Done:
+    seq: int
+    can_tx_count: int
+    belief: Belief
+
+
+def encode_hello(h: Hello) -> bytes:
+    return _frame(_HELLO.pack(FRAME_HELLO, PROTOCOL_VERSION, h.vehicle_id, h.can_sender_id, h.tick_period_us))
+
+
+def encode_tick(t: Tick) -> bytes:
+    parts = [_TICK.pack(FRAME_TICK, t.seq, t.t_us, t.world_can_sender_id, t.world_can_tx_count, len(t.readings))]
+    parts.extend(_READING.pack(r.kind, r.t_us, r.value0, r.value1) for r in t.readings)
+    return _frame(b"".join(parts))
+
+
+def encode_done(d: Done) -> bytes:
+    b = d.belief
+    return _frame(
+        _DONE.pack(FRAME_DONE, d.seq, d.can_tx_count)
+        + _BELIEF.pack(b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.path_length_m, b.cross_track_m, b.mission_state)
+    )
+
+
+def encode_bye() -> bytes:
+    return _frame(_BYE.pack(FRAME_BYE))
+
+
+def decode(payload: bytes) -> Hello | Tick | Done | None:
+    """Decode one payload; None means BYE. Raises ProtocolError on anything malformed."""
+    if not payload:
+        raise ProtocolError("empty lockstep frame")
+    kind = payload[0]
+    try:
+        if kind == FRAME_TICK:
+            _, seq, t_us, sid, count, n = _TICK.unpack_from(payload, 0)
+            expected = _TICK.size + n * _READING.size
+            if len(payload) != expected:
+                raise ProtocolError(f"TICK length {len(payload)} != {expected}")
+            readings = tuple(
+                SensorSample(*_READING.unpack_from(payload, _TICK.size + i * _READING.size)) for i in range(n)
+            )
+            return Tick(seq, t_us, sid, count, readings)
+        if kind == FRAME_DONE:
+            if len(payload) != _DONE.size + _BELIEF.size:
+                raise ProtocolError(f"DONE length {len(payload)}")
+            _, seq, count = _DONE.unpack_from(payload, 0)
+            return Done(seq, count, Belief(*_BELIEF.unpack_from(payload, _DONE.size)))
+        if kind == FRAME_HELLO:
+            if len(payload) != _HELLO.size:
+                raise ProtocolError(f"HELLO length {len(payload)}")
+            _, version, vid, sid, period = _HELLO.unpack(payload)
+            if version != PROTOCOL_VERSION:
+                raise ProtocolError(f"lockstep protocol version {version}, expected {PROTOCOL_VERSION}")
+            return Hello(vid, sid, period)
+        if kind == FRAME_BYE:
+            return None
+    except struct.error as exc:
+        raise ProtocolError(f"truncated lockstep frame type {kind}: {exc}") from exc
+    raise ProtocolError(f"unknown lockstep frame type {kind}")
+
+
+def _frame(payload: bytes) -> bytes:
+    return _LEN.pack(len(payload)) + payload
+
+
+class FramedSocket:
+    """Length-prefixed frames over a stream socket, with a reusable receive buffer."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+        if sock.family in (socket.AF_INET, socket.AF_INET6):
+            # Ticks are tiny and latency-bound: never let Nagle hold one back.
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._buf = bytearray()
+
+    def send(self, frame: bytes) -> None:
+        self.sock.sendall(frame)
+
+    def recv(self) -> Hello | Tick | Done | None:
+        """Block until one whole frame has arrived (honours the socket's timeout)."""
+        while True:
+            if len(self._buf) >= _LEN.size:
+                (n,) = _LEN.unpack_from(self._buf, 0)
+                if n > MAX_FRAME_BYTES:
+                    raise ProtocolError(f"lockstep frame of {n} bytes is too large")
+                if len(self._buf) >= _LEN.size + n:
+                    payload = bytes(self._buf[_LEN.size:_LEN.size + n])
+                    del self._buf[:_LEN.size + n]
+                    return decode(payload)
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                raise PeerClosed("lockstep peer closed the connection")
+            self._buf += chunk
+
+    def close(self) -> None:
+        try:
+            self.sock.close()
+        except OSError:
+            pass

@@ -1,0 +1,48 @@
+"""Lockstep frames round-trip and malformed ones are refused."""
+
+import socket
+
+import pytest
+
+from messages import lockstep as ls
+
+
+def roundtrip(frame: bytes):
+    return ls.decode(frame[4:])
+
+
+def test_tick_roundtrip():
+    t = ls.Tick(7, 1_230_000, 99, 12, (ls.SensorSample(ls.SENSOR_POSITION, 1_220_000, 1.5, -2.25),
+                                       ls.SensorSample(ls.SENSOR_HEADING, 1_225_000, 0.5)))
+    assert roundtrip(ls.encode_tick(t)) == t
+
+
+def test_done_roundtrip():
+    d = ls.Done(3, 41, ls.Belief(1.0, 2.0, 0.1, 0.5, 10.0, 400.0, -0.2, ls.MISSION_ACTIVE))
+    assert roundtrip(ls.encode_done(d)) == d
+
+
+def test_hello_and_bye():
+    h = ls.Hello(5, 1234, 50_000)
+    assert roundtrip(ls.encode_hello(h)) == h
+    assert roundtrip(ls.encode_bye()) is None
+
+
+@pytest.mark.parametrize("payload", [b"", b"\x09", ls.encode_tick(ls.Tick(1, 2, 3, 4, ()))[4:-1],
+                                     ls.encode_done(ls.Done(1, 1, ls.Belief()))[4:] + b"x"])
+def test_malformed_frames_raise_protocol_error(payload):
+    with pytest.raises(ls.ProtocolError):
+        ls.decode(payload)
+
+
+def test_framed_socket_reassembles_split_frames():
+    a, b = socket.socketpair()
+    fb = ls.FramedSocket(b)
+    frame = ls.encode_tick(ls.Tick(1, 2, 3, 4, (ls.SensorSample(1, 2, 3.0, 4.0),)))
+    a.sendall(frame[:5])
+    a.sendall(frame[5:] + ls.encode_bye())
+    assert isinstance(fb.recv(), ls.Tick)
+    assert fb.recv() is None
+    a.close()
+    with pytest.raises(ls.PeerClosed):
+        fb.recv()
