@@ -1,0 +1,165 @@
+"""candump-style CAN sniffer for a vehicle's bus, with optional DroneCAN decoding.
+
+Usage: python -m gcs_tools.candump CHANNEL [-i INTERFACE] [--decode] [--log FILE]
+                                   [-n COUNT] [--timeout S] [-t]
+
+Reads:  every frame on CHANNEL of python-can interface INTERFACE (default udp_loopback, where
+        the channel is the UDP port; ``-i socketcan vcan0`` works where the kernel has it).
+Writes: one line per frame to stdout in can-utils candump's own layout
+        (``  42001  1404060A   [5]  E8 0C C3 80 C7``); with --decode the DroneCAN reading of
+        each completed transfer beside the frame that completes it; with --log FILE the
+        candump .log format through python-can's CanutilsLogWriter (readable by can-utils and
+        ``can.LogReader``); a summary (frames, transfers, rejects) to stderr on exit.
+Parameters: -n COUNT stops after COUNT frames; --timeout S stops after S s with no frame;
+        -t prefixes each line with the frame's timestamp as ``candump -ta`` does (simulated
+        time in SITL). Ctrl-C exits cleanly. This is a ground tool: wall-clock waits are fine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Optional, Sequence, TextIO
+
+import can
+
+from messages.dronecan_codec import TransferDecoder, describe
+
+__all__ = ["format_candump_line", "run", "main"]
+
+DEFAULT_INTERFACE = "udp_loopback"
+CAN_ERR_FLAG = 0x20000000
+_ID_MASK_29 = 0x1FFFFFFF
+_CLASSIC_MAX_BYTES = 8
+# Width of the frame text of a full 8-byte extended frame, so decoded text lines up.
+_EFF_FRAME_COLUMNS = len("1404060A   [8]  ") + _CLASSIC_MAX_BYTES * 3 - 1
+_SFF_INDENT = " " * 5
+
+
+def _frame_text(msg: can.Message, indent_sff: bool) -> str:
+    """can-utils lib.c sprint_long_canframe, default view."""
+    if msg.is_error_frame:
+        head = f"{CAN_ERR_FLAG | (msg.arbitration_id & _ID_MASK_29):08X}"
+    elif msg.is_extended_id:
+        head = f"{msg.arbitration_id:08X}"
+    else:
+        head = f"{_SFF_INDENT if indent_sff else ''}{msg.arbitration_id:03X}"
+    if msg.is_fd:
+        length = f"  [{len(msg.data):02d}]"
+    else:
+        length = f"   [{msg.dlc}]"
+        if msg.is_remote_frame:
+            return f"{head}{length}  remote request"
+    data = " ".join(f"{b:02X}" for b in msg.data)
+    return f"{head}{length}  {data}" if data else f"{head}{length} "
+
+
+def _line_prefix(msg: can.Message, channel_name: str, show_timestamp: bool) -> str:
+    # candump.c: " ", optional "(%010ld.%06ld) ", " ", the interface name, two spaces.
+    stamp = f"({msg.timestamp:017.6f}) " if show_timestamp else ""
+    return f" {stamp} {channel_name}  "
+
+
+def format_candump_line(
+    msg: can.Message,
+    channel_name: str,
+    show_timestamp: bool = False,
+    indent_sff: bool = False,
+) -> str:
+    """One frame as can-utils ``candump`` prints it, without the newline.
+
+    ``show_timestamp`` adds candump -ta's ``(seconds.micros)`` column; ``indent_sff`` shifts
+    11-bit ids right as candump does once it has seen a 29-bit id.
+    """
+    return _line_prefix(msg, channel_name, show_timestamp) + _frame_text(msg, indent_sff)
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m gcs_tools.candump", description=__doc__.split("\n")[0])
+    parser.add_argument("channel", help="bus channel (the UDP port for udp_loopback, e.g. 42001; vcan0 for socketcan)")
+    parser.add_argument("-i", "--interface", default=DEFAULT_INTERFACE, help="python-can interface (default %(default)s)")
+    parser.add_argument("--decode", action="store_true", help="append the DroneCAN reading of each completed transfer")
+    parser.add_argument("--log", metavar="FILE", help="also write candump .log format to FILE")
+    parser.add_argument("-n", "--count", type=int, default=None, help="exit after COUNT frames")
+    parser.add_argument("--timeout", type=float, default=None, metavar="S", help="exit after S seconds without a frame")
+    parser.add_argument("-t", "--timestamp", action="store_true", help="print each frame's timestamp (candump -ta)")
+    return parser
+
+
+def run(
+    argv: Sequence[str],
+    out: TextIO = sys.stdout,
+    err: Optional[TextIO] = None,
+    bus: Optional[can.BusABC] = None,
+) -> int:
+    """Sniff until -n/--timeout/Ctrl-C; returns the exit status.
+
+    ``bus`` lets a caller hand in an already open bus (the CHANNEL argument then only names
+    it in the output); otherwise one is opened from -i and CHANNEL and closed at the end.
+    """
+    err = sys.stderr if err is None else err
+    try:
+        args = _parser().parse_args(list(argv))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if args.count is not None and args.count < 0:
+        print("candump: -n COUNT must be >= 0", file=err)
+        return 2
+    if args.timeout is not None and not args.timeout > 0.0:
+        print("candump: --timeout must be > 0", file=err)
+        return 2
+
+    owns_bus = bus is None
+    if owns_bus:
+        try:
+            bus = can.Bus(interface=args.interface, channel=args.channel)
+        except (can.CanError, ValueError, OSError, NotImplementedError) as exc:
+            print(f"candump: cannot open {args.interface} channel {args.channel}: {exc}", file=err)
+            return 1
+    decoder = TransferDecoder() if args.decode else None
+    writer = can.CanutilsLogWriter(args.log, channel=args.channel) if args.log else None
+    frames = 0
+    seen_extended = False
+    try:
+        while args.count is None or frames < args.count:
+            msg = bus.recv(timeout=args.timeout)
+            if msg is None:
+                break
+            frames += 1
+            seen_extended = seen_extended or msg.is_extended_id
+            frame = _frame_text(msg, seen_extended)
+            line = _line_prefix(msg, args.channel, args.timestamp) + frame
+            if decoder is not None:
+                decoded = decoder.feed(msg)
+                if decoded is not None:
+                    line = f"{line}{' ' * (_EFF_FRAME_COLUMNS - len(frame))}  {describe(decoded)}"
+            out.write(line + "\n")
+            out.flush()
+            if writer is not None:
+                writer.on_message_received(msg)
+    except KeyboardInterrupt:
+        pass
+    except BrokenPipeError:
+        pass  # the reader of our output went away (| head); nothing left to tell it
+    finally:
+        if writer is not None:
+            writer.stop()
+        if owns_bus:
+            bus.shutdown()
+    summary = f"candump: {frames} frames"
+    if decoder is not None:
+        rejects = ", ".join(f"{k}={v}" for k, v in sorted(decoder.rejected.items())) or "none"
+        summary += f", {decoder.transfers} transfers, rejected: {rejects}"
+    bus_rejects = getattr(bus, "rx_rejected", None)
+    if bus_rejects:
+        summary += f", malformed datagrams: {bus_rejects}"
+    print(summary, file=err)
+    return 0
+
+
+def main() -> None:
+    sys.exit(run(sys.argv[1:]))
+
+
+if __name__ == "__main__":
+    main()
