@@ -1,0 +1,338 @@
+"""Inner loops: surge-speed PI and yaw-rate LQR (pure laws, called by the autopilot's control task).
+
+Reads (per call): the speed / yaw-rate references from path following, the measured surge speed
+and yaw rate (from the navigation filter), and dt from the simulated clock.
+Writes: a surge force request in N and a yaw torque request in N m, for thrust allocation.
+Rate: the task table calls them at 10-20 Hz; update() is plain float math (no numpy per call).
+Parameters:
+  SurgePiGains   kp_N_s_m, ki_N_m, output_limit_N (facts.md: 6.034, 0.997, 60 N).
+  YawLqrWeights  LQR weights on sway, yaw rate, integral of yaw-rate error and torque.
+  YawLqrGains    result of design_yaw_rate_lqr: the gain row, the feed-forward gain and the
+                 cruise speed it was designed for.
+  VehicleModel   the firmware's model (autopilot.control.vehicle_model).
+
+Surge: force = steady drag of the model at u_ref (feed-forward) + PI on the speed error.
+Yaw rate: as in the paper, an LQR designed on the sway-yaw model linearised at a constant cruise
+speed u0 (states [v, r], input N), augmented with the integral of the yaw-rate error, solved
+with scipy.linalg.solve_continuous_are once per design (at construction or on redesign, never
+per call). The reference enters through a steady-state-inversion feed-forward gain.
+Both loops use conditional integration: the integrator is frozen while the output is saturated
+and the error would drive it further into saturation, so a long saturation does not wind up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from autopilot.control.vehicle_model import VehicleModel
+
+#: Largest step the integrators take in one call. A longer gap (a stalled task) is not a
+#: reason to dump seconds of error into the integrator at once.
+MAX_INTEGRATION_STEP_S = 1.0
+
+SURGE_KP_N_S_M = 6.034
+SURGE_KI_N_M = 0.997
+SURGE_OUTPUT_LIMIT_N = 60.0
+YAW_OUTPUT_LIMIT_N_M = 14.0
+
+
+def _check_inputs(dt_s: float, **values: float) -> None:
+    if not (math.isfinite(dt_s) and dt_s >= 0.0):
+        raise ValueError(f"dt_s must be finite and >= 0, got {dt_s!r}")
+    for name, value in values.items():
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+
+
+def _conditional_integral(
+    integral: float, error: float, step_s: float, gain: float, output_without_integral: float, limit: float
+) -> tuple[float, float]:
+    """Integrate unless that pushes a saturated output further out; returns (integral, clipped output).
+
+    gain >= 0. When integrating would cross the limit, the integral stops where the output just
+    reaches it (never moving back), so the output sits on the limit rather than one step below it.
+    """
+    candidate = integral + error * step_s
+    output = output_without_integral + gain * candidate
+    if gain > 0.0:
+        if output > limit and error > 0.0:
+            candidate = max(integral, (limit - output_without_integral) / gain)
+        elif output < -limit and error < 0.0:
+            candidate = min(integral, (-limit - output_without_integral) / gain)
+        output = output_without_integral + gain * candidate
+    if output > limit:
+        output = limit
+    elif output < -limit:
+        output = -limit
+    return candidate, output
+
+
+# --------------------------------------------------------------------------- surge
+
+
+@dataclass(frozen=True)
+class SurgePiGains:
+    """Surge PI gains; force = ff(u_ref) + kp e + ki integral(e), e = u_ref - u."""
+
+    kp_N_s_m: float = SURGE_KP_N_S_M
+    ki_N_m: float = SURGE_KI_N_M
+    output_limit_N: float = SURGE_OUTPUT_LIMIT_N
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.kp_N_s_m) and self.kp_N_s_m >= 0.0):
+            raise ValueError(f"kp_N_s_m must be finite and >= 0, got {self.kp_N_s_m!r}")
+        if not (math.isfinite(self.ki_N_m) and self.ki_N_m >= 0.0):
+            raise ValueError(f"ki_N_m must be finite and >= 0, got {self.ki_N_m!r}")
+        if not (math.isfinite(self.output_limit_N) and self.output_limit_N > 0.0):
+            raise ValueError(f"output_limit_N must be finite and > 0, got {self.output_limit_N!r}")
+
+
+class SurgeSpeedPI:
+    """Surge speed PI with model feed-forward and conditional-integration anti-windup."""
+
+    def __init__(self, gains: SurgePiGains, model: VehicleModel) -> None:
+        self._gains = gains
+        self._model = model
+        self._integral_m = 0.0
+
+    @property
+    def gains(self) -> SurgePiGains:
+        return self._gains
+
+    @property
+    def integral_m(self) -> float:
+        """Integral of the speed error (m)."""
+        return self._integral_m
+
+    def set_gains(self, gains: SurgePiGains) -> None:
+        """New gains (e.g. a parameter changed); the integrator state is kept."""
+        self._gains = gains
+
+    def reset(self) -> None:
+        """Forget the integrator (on arming, mode change)."""
+        self._integral_m = 0.0
+
+    def update(self, u_ref_m_s: float, u_m_s: float, dt_s: float) -> float:
+        """Surge force request in N, within +/- output_limit_N."""
+        _check_inputs(dt_s, u_ref_m_s=u_ref_m_s, u_m_s=u_m_s)
+        g = self._gains
+        error = u_ref_m_s - u_m_s
+        feedforward_N = self._model.surge_drag_force_N(u_ref_m_s)
+        step_s = dt_s if dt_s < MAX_INTEGRATION_STEP_S else MAX_INTEGRATION_STEP_S
+        self._integral_m, force_N = _conditional_integral(
+            self._integral_m, error, step_s, g.ki_N_m, feedforward_N + g.kp_N_s_m * error, g.output_limit_N
+        )
+        return force_N
+
+
+# --------------------------------------------------------------------------- yaw rate
+
+
+@dataclass(frozen=True)
+class YawLqrWeights:
+    """Diagonal LQR weights for x = [v, r, integral(r - r_ref)], input N.
+
+    The defaults give a yaw-rate crossover near 1.2 rad/s at u0 = 0.5 m/s, with gains close to the
+    real vehicles' yaw-rate PI (kp 9.2 N m s/rad, ki 2.5 N m/rad) and about 55 deg of phase margin
+    left after the thrusters' 0.345 s delay and 7.2 rad/s lag (facts.md).
+    """
+
+    sway_s2_m2: float = 0.0
+    yaw_rate_s2_rad2: float = 1.0
+    integral_1_rad2: float = 0.1
+    torque_1_N2_m2: float = 1.0 / 64.0
+
+    def __post_init__(self) -> None:
+        for name in ("sway_s2_m2", "yaw_rate_s2_rad2", "integral_1_rad2"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"LQR state weight {name} must be finite and >= 0, got {value!r}")
+        if not self.integral_1_rad2 > 0.0:
+            # Without it the integral state is undetectable and the Riccati equation has no stabilising root.
+            raise ValueError("integral_1_rad2 must be > 0")
+        if not (math.isfinite(self.torque_1_N2_m2) and self.torque_1_N2_m2 > 0.0):
+            raise ValueError(f"torque_1_N2_m2 must be finite and > 0, got {self.torque_1_N2_m2!r}")
+
+
+@dataclass(frozen=True)
+class YawLqrGains:
+    """N = k_ff r_ref - k_v v - k_r r + k_i integral(r_ref - r), designed at cruise_speed_m_s."""
+
+    k_sway_N_s: float
+    k_yaw_rate_N_m_s: float
+    k_integral_N_m_per_rad: float
+    k_feedforward_N_m_s: float
+    cruise_speed_m_s: float
+    weights: YawLqrWeights = field(default_factory=YawLqrWeights)
+
+    def __post_init__(self) -> None:
+        for name in ("k_sway_N_s", "k_yaw_rate_N_m_s", "k_integral_N_m_per_rad", "k_feedforward_N_m_s",
+                     "cruise_speed_m_s"):
+            value = getattr(self, name)
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value!r}")
+
+    @property
+    def row(self) -> tuple[float, float, float]:
+        """LQR gain row K for the augmented state [v, r, integral(r - r_ref)]: u = -K x."""
+        return (self.k_sway_N_s, self.k_yaw_rate_N_m_s, self.k_integral_N_m_per_rad)
+
+
+def linearised_sway_yaw(model: VehicleModel, cruise_speed_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A 2x2, B 2x1) of the sway-yaw model linearised at (u0, v = 0, r = 0); states [v, r], input N.
+
+    At v = r = 0 the quadratic damping has zero slope, so only the linear damping remains.
+    """
+    if not math.isfinite(cruise_speed_m_s):
+        raise ValueError(f"cruise_speed_m_s must be finite, got {cruise_speed_m_s!r}")
+    m_u, m_v, m_r = model.m_u_kg, model.m_v_kg, model.m_r_kg_m2
+    u0 = cruise_speed_m_s
+    a = np.array(
+        [
+            [model.yv_N_s_m / m_v, -m_u * u0 / m_v],
+            [-(m_v - m_u) * u0 / m_r, model.nr_N_m_s / m_r],
+        ]
+    )
+    b = np.array([[0.0], [1.0 / m_r]])
+    return a, b
+
+
+def augmented_sway_yaw(model: VehicleModel, cruise_speed_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A 3x3, B 3x1) of the linearised sway-yaw model plus the integral of the yaw-rate error."""
+    a, b = linearised_sway_yaw(model, cruise_speed_m_s)
+    a_aug = np.zeros((3, 3))
+    a_aug[:2, :2] = a
+    a_aug[2, 1] = 1.0
+    b_aug = np.vstack([b, [[0.0]]])
+    return a_aug, b_aug
+
+
+def design_yaw_rate_lqr(
+    model: VehicleModel, cruise_speed_m_s: float, weights: YawLqrWeights | None = None
+) -> YawLqrGains:
+    """LQR gains for the yaw-rate loop at cruise speed u0, plus the steady-state feed-forward gain."""
+    weights = YawLqrWeights() if weights is None else weights
+    a_aug, b_aug = augmented_sway_yaw(model, cruise_speed_m_s)
+    q = np.diag([weights.sway_s2_m2, weights.yaw_rate_s2_rad2, weights.integral_1_rad2])
+    r = np.array([[weights.torque_1_N2_m2]])
+    try:
+        p = scipy.linalg.solve_continuous_are(a_aug, b_aug, q, r)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(f"yaw-rate LQR design failed at cruise speed {cruise_speed_m_s} m/s: {exc}") from exc
+    k = (b_aug.T @ p) / weights.torque_1_N2_m2
+    k_v, k_r, k_z = (float(x) for x in k[0])
+    if not np.all(np.linalg.eigvals(a_aug - b_aug @ k).real < 0.0):
+        raise ValueError(f"yaw-rate LQR at cruise speed {cruise_speed_m_s} m/s is not stabilising")
+    # Steady-state inversion: the (v_ss, r_ss = r_ref, N_ss) that the linear model holds still.
+    a, b = linearised_sway_yaw(model, cruise_speed_m_s)
+    kkt = np.block([[a, b], [np.array([[0.0, 1.0, 0.0]])]])
+    v_ss, r_ss, n_ss = np.linalg.solve(kkt, np.array([0.0, 0.0, 1.0]))
+    # With N = N_ss - K_x (x - x_ss) the integral state rests at zero when the model is exact.
+    k_ff = float(n_ss + k_v * v_ss + k_r * r_ss)
+    return YawLqrGains(
+        k_sway_N_s=k_v,
+        k_yaw_rate_N_m_s=k_r,
+        k_integral_N_m_per_rad=k_z,
+        k_feedforward_N_m_s=k_ff,
+        cruise_speed_m_s=float(cruise_speed_m_s),
+        weights=weights,
+    )
+
+
+class YawRateLqr:
+    """Yaw-rate LQR with integral action, feed-forward and anti-windup.
+
+    Sway is not measured on MEDUSA, so the controller predicts it with the linearised sway
+    equation m_v dv = Yv v - m_u u r, driven by the measured surge speed u and yaw rate r,
+    integrated exactly over each dt with u and r held.
+    """
+
+    def __init__(self, gains: YawLqrGains, model: VehicleModel, output_limit_N_m: float = YAW_OUTPUT_LIMIT_N_M) -> None:
+        if not (math.isfinite(output_limit_N_m) and output_limit_N_m > 0.0):
+            raise ValueError(f"output_limit_N_m must be finite and > 0, got {output_limit_N_m!r}")
+        self._model = model
+        self._gains = gains
+        self._limit_N_m = float(output_limit_N_m)
+        self._sway_pole_1_s = model.yv_N_s_m / model.m_v_kg
+        self._sway_coupling = -model.m_u_kg / model.m_v_kg
+        self._cached_dt_s = -1.0
+        self._cached_decay = 1.0
+        self._integral_rad = 0.0
+        self._sway_m_s = 0.0
+
+    @classmethod
+    def from_design(
+        cls,
+        model: VehicleModel,
+        cruise_speed_m_s: float,
+        weights: YawLqrWeights | None = None,
+        output_limit_N_m: float = YAW_OUTPUT_LIMIT_N_M,
+    ) -> "YawRateLqr":
+        """Design the LQR at cruise_speed_m_s and build the controller."""
+        return cls(design_yaw_rate_lqr(model, cruise_speed_m_s, weights), model, output_limit_N_m)
+
+    @property
+    def gains(self) -> YawLqrGains:
+        return self._gains
+
+    @property
+    def output_limit_N_m(self) -> float:
+        return self._limit_N_m
+
+    @property
+    def sway_estimate_m_s(self) -> float:
+        """The predictor's current sway speed."""
+        return self._sway_m_s
+
+    @property
+    def integral_rad(self) -> float:
+        """Integral of the yaw-rate error r_ref - r (rad)."""
+        return self._integral_rad
+
+    def set_gains(self, gains: YawLqrGains) -> None:
+        """Use new gains; the integrator and sway predictor keep their state."""
+        self._gains = gains
+
+    def redesign(self, cruise_speed_m_s: float, weights: YawLqrWeights | None = None) -> YawLqrGains:
+        """Re-run the design (cruise speed or weights parameter changed); returns the new gains."""
+        weights = self._gains.weights if weights is None else weights
+        self._gains = design_yaw_rate_lqr(self._model, cruise_speed_m_s, weights)
+        return self._gains
+
+    def reset(self) -> None:
+        """Forget the integrator and the sway prediction."""
+        self._integral_rad = 0.0
+        self._sway_m_s = 0.0
+
+    def update(self, r_ref_rad_s: float, r_meas_rad_s: float, u_m_s: float, dt_s: float) -> float:
+        """Yaw torque request in N m, within +/- output_limit_N_m."""
+        _check_inputs(dt_s, r_ref_rad_s=r_ref_rad_s, r_meas_rad_s=r_meas_rad_s, u_m_s=u_m_s)
+        step_s = dt_s if dt_s < MAX_INTEGRATION_STEP_S else MAX_INTEGRATION_STEP_S
+        self._predict_sway(u_m_s, r_meas_rad_s, step_s)
+        g = self._gains
+        error = r_ref_rad_s - r_meas_rad_s
+        without_integral_N_m = (
+            g.k_feedforward_N_m_s * r_ref_rad_s - g.k_sway_N_s * self._sway_m_s - g.k_yaw_rate_N_m_s * r_meas_rad_s
+        )
+        self._integral_rad, torque_N_m = _conditional_integral(
+            self._integral_rad, error, step_s, g.k_integral_N_m_per_rad, without_integral_N_m, self._limit_N_m
+        )
+        return torque_N_m
+
+    def _predict_sway(self, u_m_s: float, r_rad_s: float, step_s: float) -> None:
+        if step_s <= 0.0:
+            return
+        forcing = self._sway_coupling * u_m_s * r_rad_s  # m/s^2
+        pole = self._sway_pole_1_s
+        if pole == 0.0:
+            self._sway_m_s += forcing * step_s
+            return
+        if step_s != self._cached_dt_s:
+            self._cached_dt_s = step_s
+            self._cached_decay = math.exp(pole * step_s)
+        decay = self._cached_decay
+        self._sway_m_s = decay * self._sway_m_s + (decay - 1.0) * forcing / pole

@@ -1,0 +1,42 @@
+"""The autopilot's end of the lockstep link to the SITL world.
+
+Connects to the world, introduces itself (vehicle id, CAN sender id, tick period), then
+yields TICKs and sends DONEs. On a real vehicle this module does not exist: there the
+clock is the hardware's and sensor readings come from drivers.
+"""
+
+from __future__ import annotations
+
+import socket
+
+from messages import lockstep as ls
+
+CONNECT_TIMEOUT_S = 10.0
+
+
+class LockstepClient:
+    def __init__(self, host: str, port: int) -> None:
+        sock = socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S)
+        sock.settimeout(None)  # the world decides the pace; we wait for it as long as it lives
+        self.link = ls.FramedSocket(sock)
+
+    def hello(self, vehicle_id: int, can_sender_id: int, tick_period_us: int) -> None:
+        self.link.send(ls.encode_hello(ls.Hello(vehicle_id, can_sender_id, tick_period_us)))
+
+    def next_tick(self) -> ls.Tick | None:
+        """The next TICK, or None when the world ends the run (BYE or closed)."""
+        try:
+            frame = self.link.recv()
+        except ls.PeerClosed:
+            return None
+        if frame is None:
+            return None
+        if not isinstance(frame, ls.Tick):
+            raise ls.ProtocolError(f"expected TICK, got {frame!r}")
+        return frame
+
+    def done(self, seq: int, can_tx_count: int, belief: ls.Belief) -> None:
+        self.link.send(ls.encode_done(ls.Done(seq, can_tx_count, belief)))
+
+    def close(self) -> None:
+        self.link.close()

@@ -1,0 +1,175 @@
+"""The autopilot's declared parameters: each one declared once, here.
+
+Every parameter has a name (at most 16 characters, the MAVLink PARAM_VALUE limit), a
+unit, a default, an allowed range and a description. The parameter table served over
+MAVLink, the `.param` files and the docs are all derived from `PARAMETERS`; nothing
+else declares a tunable number. Values persist per vehicle in a MAVProxy-style
+`.param` file ("NAME value" per line), which MAVProxy's `param load` also reads.
+
+Reads: the persisted `.param` file at start. Writes: that file on every accepted set.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator
+
+PARAM_NAME_MAX_CHARS = 16
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    name: str
+    unit: str
+    default: float
+    minimum: float
+    maximum: float
+    description: str
+    integer: bool = False
+
+    def __post_init__(self) -> None:
+        if len(self.name) > PARAM_NAME_MAX_CHARS:
+            raise ValueError(f"parameter name {self.name!r} is longer than {PARAM_NAME_MAX_CHARS} characters")
+        if not self.minimum <= self.default <= self.maximum:
+            raise ValueError(f"parameter {self.name}: default {self.default} outside [{self.minimum}, {self.maximum}]")
+
+
+P = ParamDef
+PARAMETERS: tuple[ParamDef, ...] = (
+    # --- identity and scheduling -------------------------------------------------
+    P("SYSID_THISMAV", "", 1, 1, 255, "MAVLink system id of this vehicle (= vehicle id)", integer=True),
+    P("SCHED_LOOP_HZ", "Hz", 20, 1, 400, "Base loop rate: the lockstep tick rate every task rate divides", integer=True),
+    P("CTRL_RATE_HZ", "Hz", 10, 1, 100, "Rate of the control loop (path following + inner loops), as on MEDUSA"),
+    P("ESC_CMD_RATE_HZ", "Hz", 20, 1, 400, "Rate of DroneCAN esc.RawCommand broadcasts"),
+    P("ESC_MON_RATE_HZ", "Hz", 10, 1, 100, "Rate of the ESC status monitor"),
+    P("CAN_NODE_ID", "", 10, 1, 125, "DroneCAN node id of the autopilot", integer=True),
+    P("ESC_STATUS_TMO_S", "s", 1.0, 0.1, 10.0, "ESC status age after which an ESC is reported lost"),
+    # --- mission ---------------------------------------------------------------
+    P("MIS_SPEED_M_S", "m/s", 0.5, 0.05, 1.6, "Cruise speed when the mission sets none"),
+    P("MIS_END_TOL_M", "m", 0.5, 0.0, 20.0, "Arc length before the path end at which the mission is complete"),
+    P("MIS_AUTOSTART", "", 1, 0, 1, "Start the loaded mission at boot (1) or wait for a start command (0)", integer=True),
+    # --- surge speed PI (DSOR values) ------------------------------------------
+    P("SPD_KP", "N s/m", 6.034, 0.0, 100.0, "Surge speed PI proportional gain"),
+    P("SPD_KI", "N/m", 0.997, 0.0, 100.0, "Surge speed PI integral gain"),
+    P("SPD_FMAX_N", "N", 60.0, 1.0, 72.0, "Surge force command limit"),
+    # --- yaw rate LQR -----------------------------------------------------------
+    P("YAW_CRUISE_M_S", "m/s", 0.5, 0.05, 1.6, "Cruise speed at which the yaw-rate LQR model is linearised"),
+    P("YAW_Q_V", "s2/m2", 0.0, 0.0, 1e6, "LQR state weight on sway speed"),
+    P("YAW_Q_R", "s2/rad2", 1.0, 0.0, 1e6, "LQR state weight on yaw rate"),
+    P("YAW_Q_INT", "1/rad2", 0.1, 0.0, 1e6, "LQR state weight on the integral of yaw-rate error"),
+    P("YAW_R_N", "1/(N2 m2)", 0.015625, 1e-6, 1e6, "LQR input weight on yaw moment"),
+    P("YAW_TMAX_NM", "N m", 14.0, 0.1, 20.0, "Yaw moment command limit"),
+    # --- Lapierre path following (DSOR defaults) --------------------------------
+    P("PF_K1", "1/s", 1.0, 0.0, 10.0, "Virtual target progression gain k1"),
+    P("PF_K2", "1/s", 0.3, 0.0, 10.0, "Heading error gain k2"),
+    P("PF_K3", "1/(m s)", 0.3, 0.0, 10.0, "Cross-track gain k3 (gamma of Lapierre's law)"),
+    P("PF_THETA_A_RAD", "rad", 0.8, 0.0, 1.5, "Maximum approach angle theta_a"),
+    P("PF_K_DELTA", "1/m", 1.0, 0.0, 10.0, "Approach angle shaping k_delta"),
+    P("PF_MIN_GSPD_M_S", "m/s", 0.05, 0.0, 1.0, "Below this ground speed, heading replaces course over ground"),
+)
+del P
+
+_BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+class ParamError(ValueError):
+    """A parameter set was refused: unknown name, bad value or out of range."""
+
+
+class ParamStore:
+    """Current values of the declared parameters, persisted to a `.param` file."""
+
+    def __init__(self, path: Path | None = None, overrides: dict[str, float] | None = None) -> None:
+        self._values: dict[str, float] = {p.name: float(p.default) for p in PARAMETERS}
+        self.path = path
+        if path is not None and path.exists():
+            for name, value in read_param_file(path):
+                if name in _BY_NAME:
+                    try:
+                        self._values[name] = self._checked(name, value)
+                    except ParamError:
+                        pass  # a stale or hand-edited file never stops the vehicle booting
+        for name, value in (overrides or {}).items():
+            self._values[name] = self._checked(name, value)
+
+    @staticmethod
+    def definition(name: str) -> ParamDef:
+        try:
+            return _BY_NAME[name]
+        except KeyError:
+            raise ParamError(f"unknown parameter {name!r}") from None
+
+    def __getitem__(self, name: str) -> float:
+        return self._values[name]
+
+    def get_int(self, name: str) -> int:
+        return int(round(self._values[name]))
+
+    def __iter__(self) -> Iterator[tuple[ParamDef, float]]:
+        for p in PARAMETERS:
+            yield p, self._values[p.name]
+
+    def __len__(self) -> int:
+        return len(PARAMETERS)
+
+    def set(self, name: str, value: float, persist: bool = True) -> float:
+        """Validate and set; returns the stored value. Raises ParamError and changes nothing on refusal."""
+        checked = self._checked(name, value)
+        self._values[name] = checked
+        if persist and self.path is not None:
+            self.save(self.path)
+        return checked
+
+    def save(self, path: Path) -> None:
+        # Write then rename, so a crash mid-write never leaves a half file behind.
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(format_param_file((p.name, v) for p, v in self))
+        os.replace(tmp, path)
+
+    def _checked(self, name: str, value: float) -> float:
+        p = self.definition(name)
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ParamError(f"{name}: {value!r} is not a number") from None
+        if not math.isfinite(v):
+            raise ParamError(f"{name}: {v} is not finite")
+        if not p.minimum <= v <= p.maximum:
+            raise ParamError(f"{name}: {v:g} {p.unit} outside [{p.minimum:g}, {p.maximum:g}]")
+        if p.integer:
+            if v != round(v):
+                raise ParamError(f"{name}: {v:g} is not an integer")
+            v = float(round(v))
+        return v
+
+
+def read_param_file(path: Path) -> list[tuple[str, float]]:
+    """Parse a MAVProxy/QGC-style `.param` file: "NAME VALUE" or "NAME,VALUE" lines, '#' comments."""
+    out: list[tuple[str, float]] = []
+    for lineno, raw in enumerate(path.read_text().splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        fields = line.replace(",", " ").split()
+        if len(fields) < 2:
+            raise ValueError(f"{path}:{lineno}: expected 'NAME VALUE', got {raw!r}")
+        try:
+            out.append((fields[0], float(fields[1])))
+        except ValueError:
+            raise ValueError(f"{path}:{lineno}: {fields[1]!r} is not a number") from None
+    return out
+
+
+def format_param_file(values: Iterable[tuple[str, float]]) -> str:
+    return "".join(f"{name:<16} {value:.9g}\n" for name, value in values)
+
+
+def markdown_table() -> str:
+    """The parameter reference for the docs, derived from the declarations."""
+    rows = ["| name | unit | default | range | description |", "|---|---|---|---|---|"]
+    rows += [f"| {p.name} | {p.unit} | {p.default:g} | {p.minimum:g} .. {p.maximum:g} | {p.description} |" for p in PARAMETERS]
+    return "\n".join(rows)

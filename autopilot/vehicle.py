@@ -1,0 +1,166 @@
+"""The autopilot's vehicle logic: navigation, mission progress, control and ESC output.
+
+Each method here is one task of the table in `autopilot.main`; this class holds the
+state they share and nothing about how time arrives. It wraps the pure laws
+(`autopilot.control.*`, `autopilot.nav.filter`) with the parameter store.
+
+Reads: sensor readings (`ingest_reading`), ESC status (through `EscLink`).
+Writes: DroneCAN RawCommand through `EscLink`; the belief record for the run log.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.control import allocation, inner_loops, path_following
+from autopilot.control.vehicle_model import ThrusterCalibration, ThrusterGeometry, VehicleModel
+from autopilot.links.esc_link import EscLink
+from autopilot.mission.path import Path, build_path
+from autopilot.mission.wpl import Mission
+from autopilot.nav.filter import NavEstimate, NavFilter, NavFilterParams
+from autopilot.params import ParamStore
+from messages import lockstep as ls
+
+
+@dataclass
+class ControlOutput:
+    force_N: float = 0.0
+    torque_N_m: float = 0.0
+    raw: tuple[int, int] = (0, 0)
+
+
+class Vehicle:
+    def __init__(self, params: ParamStore, esc: EscLink, mission: Mission | None) -> None:
+        self.params = params
+        self.esc = esc
+        self.model = VehicleModel()
+        self.calibration = ThrusterCalibration()
+        self.geometry = ThrusterGeometry()
+        self.nav = NavFilter(NavFilterParams())
+        self.surge = inner_loops.SurgeSpeedPI(self._surge_gains(), self.model)
+        self.yaw = self._make_yaw_controller()
+        self.output = ControlOutput()
+        self.path: Path | None = None
+        self.speed_m_s = params["MIS_SPEED_M_S"]
+        self.s_m = 0.0
+        self.s_initialised = False
+        self.mission_state = ls.MISSION_IDLE
+        self.cross_track_m = 0.0
+        self.estimate: NavEstimate | None = None
+        self.readings_rejected = 0
+        if mission is not None:
+            self.load_mission(mission)
+            if params.get_int("MIS_AUTOSTART"):
+                self.start_mission()
+
+    # ------------------------------------------------------------ mission
+    def load_mission(self, mission: Mission) -> None:
+        self.path = build_path(mission.waypoints_ne_m, mission.turn_radii_m)
+        self.speed_m_s = mission.speed_m_s or self.params["MIS_SPEED_M_S"]
+        self.s_m = 0.0
+        self.s_initialised = False
+        self.mission_state = ls.MISSION_IDLE
+
+    def start_mission(self) -> None:
+        if self.path is None:
+            raise RuntimeError("no mission loaded")
+        self.mission_state = ls.MISSION_ACTIVE
+
+    # ---------------------------------------------------------- sensors
+    def ingest_reading(self, r: ls.SensorSample) -> None:
+        t_s = r.t_us * 1e-6
+        if r.kind == ls.SENSOR_POSITION:
+            self.nav.update_position(t_s, r.value0, r.value1)
+        elif r.kind == ls.SENSOR_HEADING:
+            self.nav.update_heading(t_s, r.value0)
+        elif r.kind == ls.SENSOR_SURGE_SPEED:
+            self.nav.update_surge_speed(t_s, r.value0)
+        elif r.kind == ls.SENSOR_YAW_RATE:
+            self.nav.update_yaw_rate(t_s, r.value0)
+        else:
+            self.readings_rejected += 1
+
+    # ------------------------------------------------------------ tasks
+    def control_task(self, t_s: float, dt_s: float) -> None:
+        """Path following, then the inner loops, then thrust allocation."""
+        est = self.nav.estimate(t_s)
+        self.estimate = est
+        if self.mission_state != ls.MISSION_ACTIVE or self.path is None or not est.valid:
+            self._idle()
+            return
+        path = self.path
+        if not self.s_initialised:
+            self.s_m = path.closest_s(est.north_m, est.east_m)
+            self.s_initialised = True
+        course, ground_speed = est.course_rad, est.ground_speed_m_s
+        if ground_speed < self.params["PF_MIN_GSPD_M_S"]:
+            # Course over ground is meaningless when barely moving: steer on heading.
+            course, ground_speed = est.psi_rad, max(est.u_m_s, 0.0)
+        pf = path_following.update(est.north_m, est.east_m, course, ground_speed, path, self.s_m, self._lapierre_gains())
+        self.s_m = min(path.length_m, max(0.0, self.s_m + pf.s_dot_m_s * dt_s))
+        self.cross_track_m = pf.y1_m
+        if self.s_m >= path.length_m - self.params["MIS_END_TOL_M"]:
+            self.mission_state = ls.MISSION_COMPLETE
+            self._idle()
+            return
+        force_N = self.surge.update(self.speed_m_s, est.u_m_s, dt_s)
+        torque_N_m = self.yaw.update(pf.yaw_rate_ref_rad_s, est.r_rad_s, est.u_m_s, dt_s)
+        self._allocate(force_N, torque_N_m)
+
+    def esc_command_task(self, t_s: float, dt_s: float) -> None:
+        self.esc.send_raw_command(list(self.output.raw), t_s)
+
+    def esc_monitor_task(self, t_s: float, dt_s: float) -> None:
+        # Placeholder for health reporting over MAVLink; it keeps the age of each ESC's status.
+        self.esc_lost = [
+            k for k in range(2)
+            if k not in self.esc.esc or t_s - self.esc.esc[k].t_s > self.params["ESC_STATUS_TMO_S"]
+        ]
+
+    # ----------------------------------------------------------- helpers
+    def belief(self) -> ls.Belief:
+        e = self.estimate
+        return ls.Belief(
+            north_m=e.north_m if e else 0.0,
+            east_m=e.east_m if e else 0.0,
+            psi_rad=e.psi_rad if e else 0.0,
+            u_m_s=e.u_m_s if e else 0.0,
+            s_m=self.s_m,
+            path_length_m=self.path.length_m if self.path else 0.0,
+            cross_track_m=self.cross_track_m,
+            mission_state=self.mission_state,
+        )
+
+    def _idle(self) -> None:
+        self.surge.reset()
+        self.yaw.reset()
+        self.output = ControlOutput()
+
+    def _allocate(self, force_N: float, torque_N_m: float) -> None:
+        port_N, stbd_N = allocation.allocate(force_N, torque_N_m, self.geometry)
+        raw = (
+            allocation.percent_to_raw(allocation.thrust_to_percent(port_N, self.calibration)),
+            allocation.percent_to_raw(allocation.thrust_to_percent(stbd_N, self.calibration)),
+        )
+        self.output = ControlOutput(force_N, torque_N_m, raw)
+
+    def _surge_gains(self) -> inner_loops.SurgePiGains:
+        p = self.params
+        return inner_loops.SurgePiGains(kp_N_s_m=p["SPD_KP"], ki_N_m=p["SPD_KI"], output_limit_N=p["SPD_FMAX_N"])
+
+    def _make_yaw_controller(self) -> inner_loops.YawRateLqr:
+        p = self.params
+        weights = inner_loops.YawLqrWeights(sway_s2_m2=p["YAW_Q_V"], yaw_rate_s2_rad2=p["YAW_Q_R"],
+                                            integral_1_rad2=p["YAW_Q_INT"], torque_1_N2_m2=p["YAW_R_N"])
+        gains = inner_loops.design_yaw_rate_lqr(self.model, p["YAW_CRUISE_M_S"], weights)
+        return inner_loops.YawRateLqr(gains, self.model, output_limit_N_m=p["YAW_TMAX_NM"])
+
+    def _lapierre_gains(self) -> path_following.LapierreGains:
+        p = self.params
+        return path_following.LapierreGains(k1=p["PF_K1"], k2=p["PF_K2"], k3=p["PF_K3"],
+                                            theta_a_rad=p["PF_THETA_A_RAD"], k_delta=p["PF_K_DELTA"])
+
+
+def wrap_pi(a_rad: float) -> float:
+    return math.atan2(math.sin(a_rad), math.cos(a_rad))

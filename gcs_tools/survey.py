@@ -1,0 +1,125 @@
+"""Lawnmower survey planning for a formation of vehicles, and its QGC WPL mission files.
+
+Reads: the survey geometry (number of legs, leg length, lane spacing, turn radius, start,
+heading, side of the first turn) and each vehicle's lateral offset in the formation.
+Writes: waypoint and turn-radius lists that :func:`autopilot.mission.path.build_path` turns
+into the vehicle's path, and (:func:`write_formation_missions`) one QGC WPL 110 file per
+vehicle, ``vehicle_<i>.waypoints`` with i from 1.
+
+Geometry.  The reference path starts at ``start_ne_m`` heading ``heading_rad``; its legs are
+straight, ``leg_length_m`` long, alternate direction, and lie ``lane_spacing_m`` apart
+across-track, the first lane change going to the side ``first_turn``.  Each U-turn is two
+90-degree corners of radius R = ``turn_radius_m`` joined by a straight of
+``lane_spacing_m - 2 R`` (a semicircle when the spacing is 2R).  The waypoints are the corners
+(each R beyond the leg end), not the leg ends, so that build_path reproduces the legs exactly.
+
+A vehicle's path is the parallel offset of the reference path by ``lateral_offset_m`` to the
+RIGHT of the direction of travel, so its offset swaps side of the lane on every leg.  Its
+fillets keep the reference centres: radius R - offset on right turns (the vehicle is on the
+inside) and R + offset on left turns; an offset that reaches R on the inside of a turn
+raises ValueError.  Because the corners are 90 degrees, every vehicle's legs keep the length
+``leg_length_m`` and start and end abreast of the reference legs.
+
+Parameters: only the function arguments.  Pure apart from the files write_formation_missions
+writes.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from typing import Sequence
+
+from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
+from autopilot.mission.wpl import Mission, mission_to_items, write_wpl
+
+_TURN_SIDES = ("right", "left")
+
+
+def plan_lawnmower(legs: int, leg_length_m: float, lane_spacing_m: float, turn_radius_m: float,
+                   start_ne_m: tuple[float, float] = (0.0, 0.0), heading_rad: float = 0.0,
+                   lateral_offset_m: float = 0.0, first_turn: str = "right",
+                   ) -> tuple[list[tuple[float, float]], list[float]]:
+    """Waypoints (north_m, east_m) and per-waypoint turn radii of one vehicle's lawnmower."""
+    if isinstance(legs, bool) or not isinstance(legs, int) or legs < 1:
+        raise ValueError(f"legs must be an int >= 1, got {legs!r}")
+    values = {"leg_length_m": leg_length_m, "lane_spacing_m": lane_spacing_m,
+              "turn_radius_m": turn_radius_m, "heading_rad": heading_rad,
+              "lateral_offset_m": lateral_offset_m,
+              "start north": start_ne_m[0], "start east": start_ne_m[1]}
+    for name, value in values.items():
+        if not math.isfinite(value):
+            raise ValueError(f"{name} must be finite, got {value}")
+    if leg_length_m <= 0.0:
+        raise ValueError(f"leg_length_m must be > 0, got {leg_length_m}")
+    if turn_radius_m <= 0.0:
+        raise ValueError(f"turn_radius_m must be > 0, got {turn_radius_m}")
+    if lane_spacing_m < 2.0 * turn_radius_m:
+        raise ValueError(f"lane_spacing_m {lane_spacing_m} is below twice the turn radius "
+                         f"({2.0 * turn_radius_m} m): a U-turn of two fillets cannot fit")
+    if first_turn not in _TURN_SIDES:
+        raise ValueError(f"first_turn must be one of {_TURN_SIDES}, got {first_turn!r}")
+
+    t_n, t_e = math.cos(heading_rad), math.sin(heading_rad)
+    r_n, r_e = -t_e, t_n  # right of the first leg's direction
+    across_sign = 1.0 if first_turn == "right" else -1.0
+    offset = lateral_offset_m
+    # The connecting legs all run across (along across_sign * right); their own right side is
+    # -across_sign * t, which is where the offset moves them along the lanes.
+    connect_along_m = -across_sign * offset
+
+    def at(along_m: float, right_m: float) -> tuple[float, float]:
+        return (start_ne_m[0] + along_m * t_n + right_m * r_n,
+                start_ne_m[1] + along_m * t_e + right_m * r_e)
+
+    def lane_right_m(k: int) -> float:
+        # Odd lanes run backwards, so "right of travel" is -right there.
+        return across_sign * k * lane_spacing_m + (offset if k % 2 == 0 else -offset)
+
+    waypoints = [at(0.0, lane_right_m(0))]
+    radii = [0.0]
+    for k in range(legs - 1):
+        is_right_turn = (k % 2 == 0) == (first_turn == "right")
+        radius = turn_radius_m - offset if is_right_turn else turn_radius_m + offset
+        if radius <= 0.0:
+            side = "right" if is_right_turn else "left"
+            raise ValueError(
+                f"lateral offset {offset} m puts the vehicle on the inside of the {side} turn "
+                f"after leg {k} at or beyond the turn radius {turn_radius_m} m")
+        along = (leg_length_m + turn_radius_m if k % 2 == 0 else -turn_radius_m)
+        along += connect_along_m
+        waypoints.append(at(along, lane_right_m(k)))
+        waypoints.append(at(along, lane_right_m(k + 1)))
+        radii += [radius, radius]
+    last = legs - 1
+    waypoints.append(at(leg_length_m if last % 2 == 0 else 0.0, lane_right_m(last)))
+    radii.append(0.0)
+    return waypoints, radii
+
+
+def write_formation_missions(out_dir: str | pathlib.Path, offsets_m: Sequence[float], *,
+                             legs: int, leg_length_m: float, lane_spacing_m: float,
+                             turn_radius_m: float, speed_m_s: float,
+                             start_ne_m: tuple[float, float] = (0.0, 0.0),
+                             heading_rad: float = 0.0, first_turn: str = "right",
+                             origin: GeodeticOrigin = DEFAULT_ORIGIN) -> list[pathlib.Path]:
+    """Write ``vehicle_<i>.waypoints`` (i from 1, in the order of offsets_m) into out_dir.
+
+    Every vehicle flies the same lawnmower at its own lateral offset, at speed_m_s.  All
+    plans are validated before any file is written.  Returns the file paths.
+    """
+    if not offsets_m:
+        raise ValueError("offsets_m is empty: no vehicles to plan for")
+    missions = []
+    for offset in offsets_m:
+        wps, radii = plan_lawnmower(legs, leg_length_m, lane_spacing_m, turn_radius_m,
+                                    start_ne_m, heading_rad, float(offset), first_turn)
+        missions.append(Mission(wps, radii, speed_m_s))
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i, mission in enumerate(missions, start=1):
+        path = out / f"vehicle_{i}.waypoints"
+        write_wpl(mission_to_items(mission, origin), path)
+        paths.append(path)
+    return paths
