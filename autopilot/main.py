@@ -23,7 +23,7 @@ import can
 
 from autopilot.links.esc_link import EscLink
 from autopilot.links.lockstep_client import LockstepClient
-from autopilot.mission.geo import GeodeticOrigin
+from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
 from autopilot.mission.wpl import mission_from_items, read_wpl
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         params = build_params(args)
-        origin = GeodeticOrigin(*(float(x) for x in args.origin.split(","))) if args.origin else GeodeticOrigin(38.6936, -9.2232)
+        origin = GeodeticOrigin(*(float(x) for x in args.origin.split(","))) if args.origin else DEFAULT_ORIGIN
         mission = None
         if args.mission is not None:
             mission = mission_from_items(read_wpl(args.mission), origin, params["MIS_SPEED_M_S"])
@@ -85,7 +85,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
         return 2
 
-    bus = can.Bus(interface=args.can_interface, channel=args.can_channel)
+    # The loopback bus carries simulated timestamps; SocketCAN stamps frames in the kernel.
+    bus_options = {"sim_time": True} if args.can_interface == "udp_loopback" else {}
+    bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **bus_options)
     esc = EscLink(bus, params.get_int("CAN_NODE_ID"))
     vehicle = Vehicle(params, esc, mission)
     scheduler = Scheduler(task_table(vehicle, params))

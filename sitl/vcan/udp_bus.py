@@ -5,6 +5,7 @@ Reads:  UDP datagrams broadcast to ("127.255.255.255", channel) on the loopback 
 Writes: one datagram per frame sent, to the same address and port.
 Parameters: ``channel`` (the UDP port, int or numeric str), ``receive_own_messages``,
         ``rcvbuf_request_bytes``, ``sender_id`` (optional fixed id, default random),
+        ``sim_time`` (timestamps are simulated time: zero is not replaced by host time),
         plus python-can's usual ``can_filters``. Unknown python-can config keys are ignored.
 
 Every bus instance on a channel binds its own socket to the loopback broadcast address with
@@ -23,7 +24,8 @@ Lockstep support: each bus instance has a random ``sender_id`` and numbers its f
 "sender S has sent N frames" calls ``recv_until(S, N, timeout_s)`` and then knows it holds
 every frame of that step. The timestamp carried is the sender's ``msg.timestamp`` (simulated
 time in SITL), so runs stay deterministic; only a zero timestamp is replaced by host time, as
-python-can backends do. Wall-clock timeouts here are transport timeouts, never simulated time.
+python-can backends do, unless the bus is opened with ``sim_time=True`` (SITL nodes), where t = 0
+is simulated time like any other. Wall-clock timeouts here are transport timeouts, never simulated time.
 
 Where the kernel has SocketCAN the same callers can use ``interface='socketcan',
 channel='vcan0'`` instead; nothing here depends on being the only backend.
@@ -117,6 +119,7 @@ class LoopbackUdpBus(BusABC):
         rcvbuf_request_bytes: int = DEFAULT_RCVBUF_REQUEST_BYTES,
         sender_id: Optional[int] = None,
         fd: bool = False,
+        sim_time: bool = False,
         **kwargs: Any,
     ) -> None:
         port = _parse_port(channel)
@@ -131,6 +134,9 @@ class LoopbackUdpBus(BusABC):
         self.channel = str(port)
         self.channel_info = f"udp_loopback {BROADCAST_ADDRESS}:{port}"
         self.receive_own_messages = bool(receive_own_messages)
+        # In SITL every timestamp is simulated time and t = 0 s is a real instant, so a zero
+        # timestamp must not be replaced by host time there.
+        self.sim_time = bool(sim_time)
         self.sender_id = sender_id
         self.tx_count = 0
         self.rx_count = 0
@@ -210,7 +216,7 @@ class LoopbackUdpBus(BusABC):
             if dlc > CLASSIC_MAX_DATA_BYTES:
                 raise ValueError(f"classic CAN frame cannot carry {dlc} bytes")
         # python-can convention: a message without a timestamp is stamped at send time.
-        timestamp = msg.timestamp if msg.timestamp else time.time()
+        timestamp = msg.timestamp if (msg.timestamp or self.sim_time) else time.time()
         if not math.isfinite(timestamp):
             raise ValueError(f"frame timestamp must be finite, got {timestamp}")
 

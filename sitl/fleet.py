@@ -1,0 +1,337 @@
+"""Fleet launcher: one command runs a whole fleet in lockstep SITL.
+
+    python -m sitl.fleet [--scenario FILE] [--vehicles N] [--seed K] [--duration S]
+                         [--speedup X|max] [--out DIR] [--no-mission]
+
+Plans each vehicle's lawnmower mission (QGC WPL files in DIR/missions), starts the
+world in this process and one autopilot process per vehicle, runs until every mission
+is complete or the duration is reached, then stops everything (also on Ctrl-C) and
+writes the run folder DIR:
+
+    report.json                 seed, times, real-time factor, per-vehicle metrics
+    vehicle_<i>.csv             truth and the autopilot's belief, side by side
+    vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
+    vehicle_<i>_autopilot.log   the autopilot process's own output
+    missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
+
+Ports (all on 127.0.0.1): vehicle i's CAN bus is UDP `can_port_base + i` (sniff it with
+`python -m gcs_tools.candump <port>`); the lockstep server takes a free TCP port.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path as FsPath
+
+import can
+import numpy as np
+
+from autopilot.mission.geo import GeodeticOrigin
+from autopilot.mission.path import Path, build_path
+from autopilot.mission.wpl import mission_from_items, read_wpl
+from gcs_tools.survey import write_formation_missions
+from messages import lockstep as ls
+from sitl.dynamics import medusa
+from sitl.pacer import wall_clock_s
+from sitl.run_log import RunLog
+from sitl.scenario import Scenario, load_scenario, parse_speedup
+from sitl.world import AutopilotEndpoint, World
+
+LOOPBACK = "127.0.0.1"
+CAN_INTERFACE = "udp_loopback"
+HELLO_TIMEOUT_S = 30.0
+SHUTDOWN_TIMEOUT_S = 5.0
+
+
+def plan_missions(scenario: Scenario, out_dir: FsPath) -> list[Path]:
+    """Write each vehicle's mission file; return the planned path each file describes.
+
+    The paths are rebuilt from the files with the autopilot's own planner, so the
+    truth cross-track is measured against exactly the path the vehicle was given.
+    """
+    lm = scenario.lawnmower
+    origin = GeodeticOrigin(scenario.origin_lat_deg, scenario.origin_lon_deg)
+    files = write_formation_missions(
+        out_dir / "missions",
+        scenario.offsets_m(),
+        legs=lm.legs,
+        leg_length_m=lm.leg_length_m,
+        lane_spacing_m=lm.lane_spacing_m,
+        turn_radius_m=lm.turn_radius_m,
+        heading_rad=math.radians(lm.heading_deg),
+        first_turn=lm.first_turn,
+        speed_m_s=lm.speed_m_s,
+        origin=origin,
+    )
+    paths = []
+    for f in files:
+        mission = mission_from_items(read_wpl(f), origin, lm.speed_m_s)
+        paths.append(build_path(mission.waypoints_ne_m, mission.turn_radii_m))
+    return paths
+
+
+def initial_states(scenario: Scenario, paths: list[Path]) -> np.ndarray:
+    states = np.zeros((scenario.vehicles, 6))
+    for i, path in enumerate(paths):
+        st = scenario.start(i)
+        n0, e0 = path.point(0.0)
+        h = path.heading_rad(0.0)
+        states[i, medusa.X_M] = n0 + st.along_m * math.cos(h) - st.right_m * math.sin(h)
+        states[i, medusa.Y_M] = e0 + st.along_m * math.sin(h) + st.right_m * math.cos(h)
+        states[i, medusa.PSI_RAD] = math.atan2(math.sin(h + math.radians(st.heading_error_deg)),
+                                               math.cos(h + math.radians(st.heading_error_deg)))
+    return states
+
+
+def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out_dir: FsPath,
+                    mission: FsPath | None) -> subprocess.Popen:
+    cmd = [
+        sys.executable, "-m", "autopilot.main",
+        "--vehicle-id", str(vehicle_id),
+        "--lockstep", f"{LOOPBACK}:{lockstep_port}",
+        "--can-interface", CAN_INTERFACE,
+        "--can-channel", str(scenario.can_port_base + vehicle_id),
+        "--params", str(out_dir / "params" / f"vehicle_{vehicle_id}.param"),
+        "--origin", f"{scenario.origin_lat_deg},{scenario.origin_lon_deg}",
+    ]
+    if mission is not None:
+        cmd += ["--mission", str(mission)]
+    for name, value in scenario.autopilot_params.items():
+        cmd += ["--set", f"{name}={value}"]
+    logf = open(out_dir / f"vehicle_{vehicle_id}_autopilot.log", "w")
+    return subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+
+def peak_rss_mb(pid: int) -> float | None:
+    """Peak resident memory (VmHWM) of a live process, from /proc."""
+    try:
+        for line in FsPath(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+class Fleet:
+    """Owns every process and socket of one run; `close()` leaves nothing behind."""
+
+    def __init__(self, scenario: Scenario, out_dir: FsPath, quiet: bool = False) -> None:
+        self.scenario = scenario
+        self.out_dir = out_dir
+        self.quiet = quiet
+        self.processes: dict[int, subprocess.Popen] = {}
+        self.buses: list[can.BusABC] = []
+        self.server: socket.socket | None = None
+        self.world: World | None = None
+        self.run_log: RunLog | None = None
+        self.paths: list[Path] = []
+        self.wall_time_s = 0.0
+        self.peak_rss_mb: dict[str, float | None] = {}
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    def start(self) -> None:
+        sc = self.scenario
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.paths = plan_missions(sc, self.out_dir)
+        self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True) for vid in range(1, sc.vehicles + 1)]
+        self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
+                              [f"can{vid}" for vid in range(1, sc.vehicles + 1)])
+        self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log)
+        self.server = socket.create_server((LOOPBACK, 0))
+        port = self.server.getsockname()[1]
+        self.say(f"fleet: world lockstep server on tcp {LOOPBACK}:{port}, physics {sc.physics_rate_hz:g} Hz, "
+                 f"speed-up {'max' if sc.speedup is None else f'{sc.speedup:g}x'}")
+        for vid in range(1, sc.vehicles + 1):
+            mission = None if sc.no_mission else self.out_dir / "missions" / f"vehicle_{vid}.waypoints"
+            self.processes[vid] = spawn_autopilot(vid, sc, port, self.out_dir, mission)
+            self.say(f"fleet: vehicle {vid}: autopilot pid {self.processes[vid].pid}, "
+                     f"CAN udp {LOOPBACK}:{sc.can_port_base + vid}, mission {mission or 'none'}")
+        self._accept_autopilots()
+
+    def _accept_autopilots(self) -> None:
+        assert self.server is not None and self.world is not None
+        self.server.settimeout(HELLO_TIMEOUT_S)
+        pending = set(self.processes)
+        while pending:
+            try:
+                conn, _ = self.server.accept()
+            except socket.timeout:
+                dead = {v: p.poll() for v, p in self.processes.items() if p.poll() is not None}
+                raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {HELLO_TIMEOUT_S} s; "
+                                   f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log")
+            link = ls.FramedSocket(conn)
+            conn.settimeout(self.scenario.lockstep_timeout_s)
+            hello = link.recv()
+            if not isinstance(hello, ls.Hello) or hello.vehicle_id not in pending:
+                link.close()
+                raise RuntimeError(f"unexpected lockstep hello {hello!r}")
+            pending.discard(hello.vehicle_id)
+            self.world.attach(AutopilotEndpoint(
+                vehicle_index=hello.vehicle_id - 1, vehicle_id=hello.vehicle_id, link=link,
+                can_sender_id=hello.can_sender_id, tick_period_us=hello.tick_period_us,
+                process=self.processes[hello.vehicle_id],
+            ))
+
+    def run(self) -> None:
+        assert self.world is not None
+        self.world.on_progress = self._progress
+        t0 = wall_clock_s()
+        try:
+            self.world.run(self.scenario.duration_s)
+        finally:
+            self.wall_time_s = wall_clock_s() - t0
+            self._measure_memory()
+
+    def _progress(self, world: World) -> None:
+        parts = []
+        for vid in range(1, world.n + 1):
+            ap = world.autopilots.get(vid - 1)
+            if ap is None or not ap.alive:
+                parts.append(f"v{vid}: down")
+            else:
+                b = ap.belief
+                pct = 100.0 * b.s_m / b.path_length_m if b.path_length_m else 0.0
+                parts.append(f"v{vid}: {pct:5.1f}%")
+        self.say(f"t={world.t_s:7.1f} s  " + "  ".join(parts))
+
+    def _measure_memory(self) -> None:
+        self.peak_rss_mb["world"] = peak_rss_mb(os.getpid())
+        aps = [peak_rss_mb(p.pid) for p in self.processes.values() if p.poll() is None]
+        aps = [m for m in aps if m is not None]
+        self.peak_rss_mb["autopilot_max"] = max(aps) if aps else None
+
+    def report(self) -> dict:
+        assert self.world is not None and self.run_log is not None
+        w = self.world
+        vehicles = {}
+        for i in range(w.n):
+            vid = i + 1
+            ap = w.autopilots.get(i)
+            stats = self.run_log.tracks[i].stats
+            vehicles[str(vid)] = {
+                "cross_track_rms_m": stats.rms_m,
+                "cross_track_max_m": stats.max_abs_m if stats.samples else None,
+                "cross_track_samples": stats.samples,
+                "mission_complete": bool(ap is not None and ap.belief.mission_state == ls.MISSION_COMPLETE),
+                "progress_m": ap.belief.s_m if ap else 0.0,
+                "path_length_m": self.paths[i].length_m,
+                "autopilot_alive": bool(ap is not None and ap.alive),
+                "dropped_at_s": (ap.dropped_at_us / 1e6) if ap and ap.dropped_at_us is not None else None,
+                "drop_reason": ap.drop_reason if ap else "never connected",
+                "esc_timeouts": sum(e.timeouts for e in w.vbus[i].escs),
+                "can_frames": self.run_log.can_frames[i],
+                "can_rejected": dict(w.vbus[i].decoder.rejected),
+            }
+        return {
+            "seed": self.scenario.seed,
+            "vehicles_count": w.n,
+            "sim_time_s": w.t_s,
+            "wall_time_s": self.wall_time_s,
+            "real_time_factor": w.t_s / self.wall_time_s if self.wall_time_s > 0 else None,
+            "speedup": "max" if self.scenario.speedup is None else self.scenario.speedup,
+            "peak_rss_mb": self.peak_rss_mb,
+            "vehicles": vehicles,
+        }
+
+    def close(self) -> None:
+        if self.world is not None:
+            for ap in self.world.autopilots.values():
+                if ap.alive:
+                    try:
+                        ap.link.send(ls.encode_bye())
+                    except OSError:
+                        pass
+                    ap.link.close()
+        for p in self.processes.values():
+            try:
+                p.wait(timeout=SHUTDOWN_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        if self.run_log is not None:
+            self.run_log.close()
+        for b in self.buses:
+            b.shutdown()
+        if self.server is not None:
+            self.server.close()
+
+
+def run_fleet(scenario: Scenario, out_dir: FsPath, quiet: bool = False) -> dict:
+    """Run one scenario to the end and write the run folder; returns the report."""
+    fleet = Fleet(scenario, out_dir, quiet=quiet)
+    try:
+        fleet.start()
+        fleet.run()
+        report = fleet.report()
+    finally:
+        fleet.close()
+    (out_dir / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    return report
+
+
+def summary_table(report: dict) -> str:
+    rows = [f"{'vehicle':>7} {'complete':>8} {'cross-track RMS m':>18} {'max m':>7} {'progress m':>11} {'alive':>6}"]
+    for vid, v in sorted(report["vehicles"].items(), key=lambda kv: int(kv[0])):
+        rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
+        mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
+        rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} {v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
+    rtf = report["real_time_factor"]
+    rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "
+                f"{rtf:.1f}x real time" if rtf else "")
+    return "\n".join(rows)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="python -m sitl.fleet", description="Run a MEDUSA fleet in lockstep SITL.")
+    ap.add_argument("--scenario", type=FsPath, help="scenario TOML (defaults: sitl/scenarios/demo.toml)")
+    ap.add_argument("--vehicles", type=int)
+    ap.add_argument("--seed", type=int)
+    ap.add_argument("--duration", type=float, help="simulated seconds at most")
+    ap.add_argument("--speedup", help="speed-up factor (1 = real time) or 'max'")
+    ap.add_argument("--out", type=FsPath, help="run folder to write (default runs/<date-time>)")
+    ap.add_argument("--no-mission", action="store_true", help="start vehicles idle, waiting for a ground station")
+    ap.add_argument("--can-port-base", type=int, help="vehicle i's CAN bus is UDP port base + i")
+    ap.add_argument("--quiet", action="store_true")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
+                         can_port_base=args.can_port_base, no_mission=True if args.no_mission else None)
+        scenario = load_scenario(args.scenario, **overrides)
+        if args.speedup is not None:
+            scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()
+    except (ValueError, OSError) as exc:
+        print(f"fleet: {exc}", file=sys.stderr)
+        return 2
+    out_dir = args.out or FsPath("runs") / _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    try:
+        report = run_fleet(scenario, out_dir, quiet=args.quiet)
+    except KeyboardInterrupt:
+        print("fleet: interrupted; all processes stopped", file=sys.stderr)
+        print(out_dir.resolve())
+        return 130
+    except (RuntimeError, ValueError, OSError) as exc:
+        print(f"fleet: {exc}", file=sys.stderr)
+        return 1
+    print(summary_table(report))
+    print(out_dir.resolve())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

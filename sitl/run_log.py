@@ -1,0 +1,136 @@
+"""The run folder: per-vehicle time series (truth beside belief), candump logs, metrics.
+
+Writes, for vehicle i:
+- `vehicle_<i>.csv`: one row every log period; truth, thrusters, the autopilot's belief
+  and the truth cross-track error against the vehicle's planned path. Numbers are
+  written with fixed precision, so two runs with the same seed give identical files.
+- `vehicle_<i>_can.log`: every frame on the vehicle's CAN bus in candump's log format
+  (python-can's CanutilsLogWriter), timestamps in simulated seconds.
+
+Keeps the cross-track statistics that `report.json` gives (RMS on the straight legs,
+after a settling time).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+
+import can
+
+from autopilot.mission.path import Path
+from sitl.dynamics import medusa
+
+CSV_COLUMNS = (
+    "t_s", "north_m", "east_m", "psi_rad", "u_m_s", "v_m_s", "r_rad_s",
+    "current_north_m_s", "current_east_m_s",
+    "thrust_port_N", "thrust_stbd_N", "rpm_port", "rpm_stbd", "esc_cmd_port_pct", "esc_cmd_stbd_pct",
+    "est_north_m", "est_east_m", "est_psi_rad", "est_u_m_s", "est_s_m", "est_cross_track_m", "mission_state",
+    "cross_track_m", "on_straight", "autopilot_alive",
+)
+# Cross-track statistics start after the vehicle has settled onto its path.
+CROSS_TRACK_SETTLE_S = 30.0
+# Window for the local closest-point search, so a vehicle never snaps to another lane.
+CLOSEST_POINT_WINDOW_M = 20.0
+
+
+@dataclass
+class CrossTrackStats:
+    sum_sq_m2: float = 0.0
+    samples: int = 0
+    max_abs_m: float = 0.0
+
+    def add(self, e_m: float) -> None:
+        self.sum_sq_m2 += e_m * e_m
+        self.samples += 1
+        self.max_abs_m = max(self.max_abs_m, abs(e_m))
+
+    @property
+    def rms_m(self) -> float | None:
+        return math.sqrt(self.sum_sq_m2 / self.samples) if self.samples else None
+
+
+@dataclass
+class VehicleTrack:
+    path: Path | None
+    s_hint_m: float | None = None
+    stats: CrossTrackStats = field(default_factory=CrossTrackStats)
+
+
+def _f(x: float, digits: int = 4) -> str:
+    # Fixed precision keeps files identical across runs and platforms' repr quirks.
+    return f"{x:.{digits}f}"
+
+
+class RunLog:
+    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[Path | None], can_channel_labels: list[str]) -> None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self.out_dir = out_dir
+        self.vehicle_ids = vehicle_ids
+        self.tracks = [VehicleTrack(p) for p in paths]
+        self._csv_files = [open(out_dir / f"vehicle_{vid}.csv", "w", newline="") for vid in vehicle_ids]
+        self._csv = [csv.writer(f, lineterminator="\n") for f in self._csv_files]
+        for w in self._csv:
+            w.writerow(CSV_COLUMNS)
+        self._can_labels = can_channel_labels
+        self._can_writers = [
+            can.CanutilsLogWriter(str(out_dir / f"vehicle_{vid}_can.log"), channel=label)
+            for vid, label in zip(vehicle_ids, can_channel_labels)
+        ]
+        self.can_frames = [0] * len(vehicle_ids)
+        self._last_t_us: int | None = None
+
+    def can_frame(self, i: int, msg: can.Message) -> None:
+        msg.channel = self._can_labels[i]
+        self._can_writers[i].on_message_received(msg)
+        self.can_frames[i] += 1
+
+    def sample(self, world) -> None:
+        if world.t_us == self._last_t_us:
+            return
+        self._last_t_us = world.t_us
+        t_s = world.t_s
+        cur = world.current.velocity_ne_m_s
+        rpm = world.bank.rpm
+        cmd = world.bank.commanded_percent
+        for i, w in enumerate(self._csv):
+            x = world.state[i]
+            ap = world.autopilots.get(i)
+            b = ap.belief if ap is not None else None
+            alive = int(ap is not None and ap.alive)
+            track = self.tracks[i]
+            cross_m, straight = self._cross_track(track, float(x[medusa.X_M]), float(x[medusa.Y_M]))
+            if cross_m is not None and straight and t_s >= CROSS_TRACK_SETTLE_S and b is not None and b.mission_state == 1:
+                track.stats.add(cross_m)
+            w.writerow((
+                _f(t_s, 2), _f(x[0]), _f(x[1]), _f(x[2]), _f(x[3]), _f(x[4]), _f(x[5]),
+                _f(cur[0]), _f(cur[1]),
+                _f(world.thrust_N[i, 0], 3), _f(world.thrust_N[i, 1], 3), _f(rpm[i, 0], 1), _f(rpm[i, 1], 1),
+                _f(cmd[i, 0], 2), _f(cmd[i, 1], 2),
+                _f(b.north_m) if b else "", _f(b.east_m) if b else "", _f(b.psi_rad) if b else "",
+                _f(b.u_m_s) if b else "", _f(b.s_m, 3) if b else "", _f(b.cross_track_m) if b else "",
+                b.mission_state if b else "",
+                _f(cross_m) if cross_m is not None else "", int(straight), alive,
+            ))
+
+    @staticmethod
+    def _cross_track(track: VehicleTrack, north_m: float, east_m: float) -> tuple[float | None, bool]:
+        if track.path is None:
+            return None, False
+        if track.s_hint_m is None:
+            s = track.path.closest_s(north_m, east_m)
+        else:
+            s = track.path.closest_s(north_m, east_m, s_hint=track.s_hint_m, window_m=CLOSEST_POINT_WINDOW_M)
+        track.s_hint_m = s
+        # Past either end of the path the distance is not a cross-track error.
+        if s <= 0.0 or s >= track.path.length_m:
+            return None, False
+        return track.path.cross_track_m(north_m, east_m, s_hint=s), track.path.is_straight(s)
+
+    def close(self) -> None:
+        for f in self._csv_files:
+            f.close()
+        for w in self._can_writers:
+            w.stop()

@@ -1,0 +1,163 @@
+"""Scenario: everything a fleet run needs, from a TOML file plus command-line overrides.
+
+The file `sitl/scenarios/demo.toml` holds the defaults (the demo's three-vehicle
+lawnmower); any key left out of a user's file takes the default declared here.
+Unknown keys are an error, so a typo never silently runs the default.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from sitl.devices.esc import EscParams
+from sitl.devices.nav_sensors import NavSensorParams
+
+DEFAULT_SCENARIO = Path(__file__).with_name("scenarios") / "demo.toml"
+
+
+@dataclass(frozen=True)
+class LawnmowerSpec:
+    legs: int = 4
+    leg_length_m: float = 100.0
+    lane_spacing_m: float = 20.0
+    turn_radius_m: float = 10.0
+    heading_deg: float = 0.0
+    speed_m_s: float = 0.5
+    first_turn: str = "right"
+
+
+@dataclass(frozen=True)
+class CurrentSpec:
+    north_m_s: float = 0.0
+    east_m_s: float = 0.0
+    walk_std_m_s_per_sqrt_s: float = 0.0
+    walk_limit_m_s: float = 0.2
+
+
+@dataclass(frozen=True)
+class VehicleStart:
+    """Initial pose relative to the start of the vehicle's own path, in that path's frame."""
+
+    along_m: float = 0.0
+    right_m: float = 0.0
+    heading_error_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class FaultSpec:
+    vehicle: int
+    kill_at_s: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    vehicles: int = 3
+    seed: int = 1
+    duration_s: float = 1500.0
+    speedup: float | None = None  # None = as fast as possible; 1.0 = real time
+    physics_rate_hz: float = 100.0
+    log_rate_hz: float = 10.0
+    lockstep_timeout_s: float = 10.0
+    can_port_base: int = 42000
+    formation_spacing_m: float = 3.0
+    formation_offsets_m: tuple[float, ...] = ()
+    origin_lat_deg: float = 38.6936
+    origin_lon_deg: float = -9.2232
+    stop_when_complete: bool = True
+    no_mission: bool = False
+    lawnmower: LawnmowerSpec = LawnmowerSpec()
+    current: CurrentSpec = CurrentSpec()
+    sensors: NavSensorParams = NavSensorParams()
+    esc: EscParams = EscParams()
+    starts: tuple[VehicleStart, ...] = ()
+    faults: tuple[FaultSpec, ...] = ()
+    autopilot_params: dict[str, float] = field(default_factory=dict)
+
+    def offsets_m(self) -> list[float]:
+        if self.formation_offsets_m:
+            if len(self.formation_offsets_m) < self.vehicles:
+                raise ValueError(f"formation_offsets_m has {len(self.formation_offsets_m)} entries for {self.vehicles} vehicles")
+            return list(self.formation_offsets_m[: self.vehicles])
+        centre = (self.vehicles - 1) / 2.0
+        return [(i - centre) * self.formation_spacing_m for i in range(self.vehicles)]
+
+    def start(self, index: int) -> VehicleStart:
+        return self.starts[index] if index < len(self.starts) else VehicleStart()
+
+    def validate(self) -> "Scenario":
+        if not 1 <= self.vehicles <= 255:
+            raise ValueError(f"vehicles must be 1..255, got {self.vehicles}")
+        if not self.duration_s > 0:
+            raise ValueError("duration_s must be positive")
+        if self.speedup is not None and not (self.speedup > 0 and math.isfinite(self.speedup)):
+            raise ValueError(f"speedup must be a positive factor or 'max', got {self.speedup}")
+        if not 10.0 <= self.physics_rate_hz <= 10000.0:
+            raise ValueError("physics_rate_hz must be within 10..10000")
+        if not 0 < self.log_rate_hz <= self.physics_rate_hz:
+            raise ValueError("log_rate_hz must be positive and at most physics_rate_hz")
+        if not 1024 <= self.can_port_base <= 65535 - self.vehicles:
+            raise ValueError("can_port_base out of range")
+        for f in self.faults:
+            if not 1 <= f.vehicle <= self.vehicles:
+                raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
+        self.offsets_m()
+        return self
+
+
+_NESTED = {"lawnmower": LawnmowerSpec, "current": CurrentSpec, "sensors": NavSensorParams, "esc": EscParams}
+
+
+def _build(cls, table: dict[str, Any], where: str):
+    known = {f.name for f in fields(cls)}
+    unknown = set(table) - known
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
+    return cls(**table)
+
+
+def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
+    """Defaults <- demo.toml <- the user's file <- overrides (e.g. from the command line)."""
+    data: dict[str, Any] = {}
+    for p in [DEFAULT_SCENARIO] + ([path] if path is not None and Path(path) != DEFAULT_SCENARIO else []):
+        with open(p, "rb") as fh:
+            _merge(data, tomllib.load(fh))
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in _NESTED:
+            kwargs[key] = _build(_NESTED[key], value, f"[{key}]")
+        elif key == "starts":
+            kwargs[key] = tuple(_build(VehicleStart, v, "[[starts]]") for v in value)
+        elif key == "faults":
+            kwargs[key] = tuple(_build(FaultSpec, v, "[[faults]]") for v in value)
+        elif key == "formation_offsets_m":
+            kwargs[key] = tuple(float(v) for v in value)
+        elif key == "speedup":
+            kwargs[key] = parse_speedup(value)
+        else:
+            kwargs[key] = value
+    scenario = _build(Scenario, kwargs, "scenario")
+    scenario = replace(scenario, **{k: v for k, v in overrides.items() if v is not None})
+    return scenario.validate()
+
+
+def parse_speedup(value: Any) -> float | None:
+    if isinstance(value, str):
+        if value.strip().lower() == "max":
+            return None
+        try:
+            value = float(value)
+        except ValueError:
+            raise ValueError(f"speedup must be a number or 'max', got {value!r}") from None
+    return float(value)
+
+
+def _merge(into: dict[str, Any], new: dict[str, Any]) -> None:
+    for k, v in new.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = v

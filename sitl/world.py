@@ -1,0 +1,279 @@
+"""The SITL world: the only holder of truth, and the owner of simulated time.
+
+Every physics step (default 100 Hz) it integrates the MEDUSA dynamics of all vehicles
+together, runs each vehicle's ESC nodes and thrusters, samples the navigation sensors,
+and writes the run log. Autopilots run in their own processes in lockstep:
+
+    for each step at time t:
+        every autopilot whose tick is due at t gets TICK(t, new sensor readings,
+        count of CAN frames the world has sent it)  ->  it runs its tasks, sends its
+        CAN frames, answers DONE(count of CAN frames it sent)
+        the world drains each bus up to that count and hands the commands to the ESCs
+        ESC timers, thrusters, dynamics and sensors advance to t + dt
+
+so nothing in a run depends on how the OS schedules the processes: same seed, same run.
+
+An autopilot that exits (its socket closes) or does not answer within
+`lockstep_timeout_s` of wall time is dropped from the lockstep; its vehicle keeps being
+simulated with whatever its ESCs do (they stop the thrusters after their command
+timeout).
+
+Reads: the scenario, the autopilots' DONE frames and CAN frames. Writes: TICK frames,
+ESC CAN frames, and the run log through `RunLog`.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import subprocess
+from dataclasses import dataclass, field
+from typing import Callable
+
+import can
+import numpy as np
+
+from messages import dronecan_codec as codec
+from messages import lockstep as ls
+from sitl.devices.esc import EscNode
+from sitl.devices.nav_sensors import NavSensorSuite
+from sitl.dynamics import medusa
+from sitl.dynamics.current import OceanCurrent
+from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
+from sitl.pacer import Pacer
+from sitl.scenario import Scenario
+
+log = logging.getLogger("sitl.world")
+
+US_PER_S = 1_000_000
+ESC_COUNT = 2
+# Seed-stream purposes, so that adding a random source never shifts another's numbers.
+RNG_SENSORS = 1
+RNG_CURRENT = 2
+
+
+@dataclass
+class AutopilotEndpoint:
+    """The world's side of one autopilot: its lockstep socket and bookkeeping."""
+
+    vehicle_index: int
+    vehicle_id: int
+    link: ls.FramedSocket
+    can_sender_id: int
+    tick_period_us: int
+    process: subprocess.Popen | None = None
+    next_tick_us: int = 0
+    seq: int = 0
+    alive: bool = True
+    drop_reason: str = ""
+    dropped_at_us: int | None = None
+    pending: list[ls.SensorSample] = field(default_factory=list)
+    belief: ls.Belief = ls.Belief()
+    expected_can_count: int = 0
+
+
+@dataclass
+class VehicleBus:
+    bus: can.BusABC
+    decoder: codec.TransferDecoder
+    escs: list[EscNode]
+
+
+class World:
+    def __init__(
+        self,
+        scenario: Scenario,
+        initial_states: np.ndarray,
+        buses: list[can.BusABC],
+        thruster_params: ThrusterParams = ThrusterParams(),
+        model_params: medusa.MedusaParams = medusa.MedusaParams(),
+        run_log=None,
+    ) -> None:
+        n = scenario.vehicles
+        if initial_states.shape != (n, 6):
+            raise ValueError(f"initial_states must be ({n}, 6), got {initial_states.shape}")
+        self.scenario = scenario
+        self.n = n
+        self.dt_us = round(US_PER_S / scenario.physics_rate_hz)
+        self.dt_s = self.dt_us / US_PER_S
+        self.t_us = 0
+        self.state = initial_states.astype(float).copy()
+        self.model_params = model_params
+        self.thruster_params = thruster_params
+        self.bank = ThrusterBank(n, thruster_params, self.dt_s)
+        self.thrust_N = np.zeros((n, ESC_COUNT))
+        self.current = OceanCurrent(
+            (scenario.current.north_m_s, scenario.current.east_m_s),
+            scenario.current.walk_std_m_s_per_sqrt_s,
+            scenario.current.walk_limit_m_s,
+            np.random.default_rng([scenario.seed, RNG_CURRENT]),
+        )
+        self.sensors = [
+            NavSensorSuite(scenario.sensors, np.random.default_rng([scenario.seed, RNG_SENSORS, i + 1]))
+            for i in range(n)
+        ]
+        self.vbus = [
+            VehicleBus(
+                bus=b,
+                decoder=codec.TransferDecoder(),
+                escs=[EscNode(nid, k, i, self.bank, scenario.esc) for k, nid in enumerate(codec.ESC_NODE_IDS)],
+            )
+            for i, b in enumerate(buses)
+        ]
+        self.autopilots: dict[int, AutopilotEndpoint] = {}
+        self.run_log = run_log
+        self._log_period_us = round(US_PER_S / scenario.log_rate_hz)
+        self._next_log_us = 0
+        self._kills = sorted((round(f.kill_at_s * US_PER_S), f.vehicle) for f in scenario.faults)
+        self.pacer = Pacer(scenario.speedup)
+        self.on_progress: Callable[[World], None] | None = None
+        self.ticks_sent = 0
+
+    # ------------------------------------------------------------------ setup
+    def attach(self, endpoint: AutopilotEndpoint) -> None:
+        self.autopilots[endpoint.vehicle_index] = endpoint
+
+    # --------------------------------------------------------------- running
+    @property
+    def t_s(self) -> float:
+        return self.t_us / US_PER_S
+
+    def live_autopilots(self) -> list[AutopilotEndpoint]:
+        return [ap for ap in self.autopilots.values() if ap.alive]
+
+    def all_missions_complete(self) -> bool:
+        live = self.live_autopilots()
+        return bool(live) and all(ap.belief.mission_state == ls.MISSION_COMPLETE for ap in live)
+
+    def run(self, duration_s: float) -> None:
+        end_us = round(duration_s * US_PER_S)
+        progress_period_us = 10 * US_PER_S
+        next_progress_us = progress_period_us
+        while self.t_us < end_us:
+            self.step()
+            if self.scenario.stop_when_complete and not self.scenario.no_mission and self.all_missions_complete():
+                break
+            if self.on_progress is not None and self.t_us >= next_progress_us:
+                next_progress_us += progress_period_us
+                self.on_progress(self)
+        self._write_log(force=True)
+
+    def step(self) -> None:
+        t_us = self.t_us
+        self._inject_faults(t_us)
+        due = [ap for ap in self.autopilots.values() if ap.alive and t_us >= ap.next_tick_us]
+        for ap in due:
+            self._send_tick(ap, t_us)
+        for ap in due:
+            self._await_done(ap, t_us)
+        for i, vb in enumerate(self.vbus):
+            ap = self.autopilots.get(i)
+            self._service_bus(i, vb, ap if ap in due else None, t_us)
+        for i, vb in enumerate(self.vbus):
+            for k, esc in enumerate(vb.escs):
+                frames = esc.step(t_us, float(self.thrust_N[i, k]))
+                for f in frames:
+                    vb.bus.send(f)
+                    if self.run_log is not None:
+                        self.run_log.can_frame(i, f)
+        self._write_log()
+        # Physics from t to t + dt with the thrust the ESCs produce over this step.
+        self.thrust_N = self.bank.step(t_us)
+        tau = body_wrench(self.thrust_N, self.thruster_params)
+        current = self.current.step(self.dt_s)
+        self.state = medusa.step(self.state, tau, current, self.dt_s, self.model_params)
+        self.t_us = t_us + self.dt_us
+        for i, suite in enumerate(self.sensors):
+            ap = self.autopilots.get(i)
+            readings = suite.sample(self.t_us, self.state[i])
+            if ap is not None and ap.alive and readings:
+                ap.pending.extend(
+                    ls.SensorSample(int(r.kind), r.t_us, r.values[0], r.values[1] if len(r.values) > 1 else 0.0)
+                    for r in readings
+                )
+        self.pacer.wait_until(self.t_s)
+
+    # ------------------------------------------------------------- lockstep
+    def _send_tick(self, ap: AutopilotEndpoint, t_us: int) -> None:
+        vb = self.vbus[ap.vehicle_index]
+        ap.seq += 1
+        tick = ls.Tick(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), tuple(ap.pending))
+        ap.pending.clear()
+        try:
+            ap.link.send(ls.encode_tick(tick))
+            self.ticks_sent += 1
+        except OSError as exc:
+            self._drop(ap, t_us, f"lockstep send failed: {exc}")
+
+    def _await_done(self, ap: AutopilotEndpoint, t_us: int) -> None:
+        if not ap.alive:
+            return
+        try:
+            reply = ap.link.recv()
+        except socket.timeout:
+            self._drop(ap, t_us, f"no answer within {self.scenario.lockstep_timeout_s} s (wall)")
+            return
+        except (ls.PeerClosed, OSError) as exc:
+            self._drop(ap, t_us, f"autopilot exited ({exc})")
+            return
+        except ls.ProtocolError as exc:
+            self._drop(ap, t_us, f"protocol error: {exc}")
+            return
+        if not isinstance(reply, ls.Done) or reply.seq != ap.seq:
+            self._drop(ap, t_us, f"unexpected lockstep reply {reply!r}")
+            return
+        ap.belief = reply.belief
+        ap.next_tick_us += ap.tick_period_us
+        ap.expected_can_count = reply.can_tx_count
+
+    def _service_bus(self, i: int, vb: VehicleBus, ap: AutopilotEndpoint | None, t_us: int) -> None:
+        frames: list[can.Message]
+        if ap is not None and ap.alive:
+            try:
+                frames = vb.bus.recv_until(ap.can_sender_id, ap.expected_can_count, self.scenario.lockstep_timeout_s)
+            except TimeoutError:
+                self._drop(ap, t_us, "its CAN frames never arrived")
+                frames = vb.bus.drain()
+        else:
+            frames = vb.bus.drain()
+        for f in frames:
+            if self.run_log is not None:
+                self.run_log.can_frame(i, f)
+            decoded = vb.decoder.feed(f)
+            if decoded is not None:
+                for esc in vb.escs:
+                    esc.on_transfer(t_us, decoded)
+
+    def _drop(self, ap: AutopilotEndpoint, t_us: int, reason: str) -> None:
+        if not ap.alive:
+            return
+        ap.alive = False
+        ap.drop_reason = reason
+        ap.dropped_at_us = t_us
+        ap.link.close()
+        log.warning("vehicle %d dropped from lockstep at t=%.2f s: %s", ap.vehicle_id, t_us / US_PER_S, reason)
+
+    def _inject_faults(self, t_us: int) -> None:
+        while self._kills and self._kills[0][0] <= t_us:
+            _, vehicle_id = self._kills.pop(0)
+            ap = self.autopilots.get(vehicle_id - 1)
+            if ap is not None and ap.process is not None and ap.alive:
+                ap.process.kill()
+                ap.process.wait()
+                self._drop(ap, t_us, "killed by scenario fault injection")
+
+    # --------------------------------------------------------------- logging
+    def _write_log(self, force: bool = False) -> None:
+        if self.run_log is None or (not force and self.t_us < self._next_log_us):
+            return
+        if not force:
+            self._next_log_us += self._log_period_us
+        self.run_log.sample(self)
+
+
+def _sender_id(bus: can.BusABC) -> int:
+    return getattr(bus, "sender_id", 0)
+
+
+def _tx_count(bus: can.BusABC) -> int:
+    return getattr(bus, "tx_count", 0)

@@ -1,0 +1,43 @@
+"""Issue 2 acceptance: the demo fleet completes, runs are deterministic, report contract."""
+
+import json
+
+from sitl.fleet import run_fleet
+
+from .fleet_helpers import read_csv, scenario
+
+SHORT_S = 120.0
+
+
+def test_demo_fleet_completes_and_writes_the_run_folder(tmp_path):
+    report = run_fleet(scenario(), tmp_path, quiet=True)
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert on_disk == json.loads(json.dumps(report))
+    for key in ("seed", "sim_time_s", "wall_time_s", "real_time_factor", "vehicles"):
+        assert key in on_disk
+    assert set(on_disk["vehicles"]) == {"1", "2", "3"}
+    for vid, v in on_disk["vehicles"].items():
+        assert v["mission_complete"], vid
+        assert v["cross_track_rms_m"] is not None
+        rows = read_csv(tmp_path / f"vehicle_{vid}.csv")
+        assert rows[0]["est_north_m"] != ""  # belief beside truth
+        assert (tmp_path / f"vehicle_{vid}_can.log").stat().st_size > 0
+    # the run ends when the missions do, well before the scenario's duration limit
+    assert on_disk["sim_time_s"] < 1500.0
+
+
+def _csvs(path):
+    return {p.name: p.read_bytes() for p in sorted(path.glob("vehicle_*.csv"))}
+
+
+def test_same_seed_gives_identical_csv_and_other_seed_differs(tmp_path):
+    a = tmp_path / "a"
+    b = tmp_path / "b"
+    c = tmp_path / "c"
+    run_fleet(scenario(seed=7, duration_s=SHORT_S), a, quiet=True)
+    run_fleet(scenario(seed=7, duration_s=SHORT_S), b, quiet=True)
+    run_fleet(scenario(seed=8, duration_s=SHORT_S), c, quiet=True)
+    ca, cb, cc = _csvs(a), _csvs(b), _csvs(c)
+    assert len(ca) == 3
+    assert ca == cb
+    assert all(ca[name] != cc[name] for name in ca)
