@@ -116,6 +116,8 @@ def run(
         except (can.CanError, ValueError, OSError, NotImplementedError) as exc:
             print(f"candump: cannot open {args.interface} channel {args.channel}: {exc}", file=err)
             return 1
+    # Tools that start a sniffer (tests, scripts) wait for this line before making traffic.
+    print(f"candump: listening on {getattr(bus, 'channel_info', args.channel)}", file=err, flush=True)
     decoder = TransferDecoder() if args.decode else None
     writer = can.CanutilsLogWriter(args.log, channel=args.channel) if args.log else None
     frames = 0

@@ -126,7 +126,7 @@ class Fleet:
 
     def __init__(self, scenario: Scenario, out_dir: FsPath, quiet: bool = False) -> None:
         self.scenario = scenario
-        self.out_dir = out_dir
+        self.out_dir = FsPath(out_dir)
         self.quiet = quiet
         self.processes: dict[int, subprocess.Popen] = {}
         self.buses: list[can.BusABC] = []
@@ -268,7 +268,7 @@ class Fleet:
             self.server.close()
 
 
-def run_fleet(scenario: Scenario, out_dir: FsPath, quiet: bool = False) -> dict:
+def run_fleet(scenario: Scenario, out_dir: FsPath | str, quiet: bool = False) -> dict:
     """Run one scenario to the end and write the run folder; returns the report."""
     fleet = Fleet(scenario, out_dir, quiet=quiet)
     try:
@@ -277,7 +277,7 @@ def run_fleet(scenario: Scenario, out_dir: FsPath, quiet: bool = False) -> dict:
         report = fleet.report()
     finally:
         fleet.close()
-    (out_dir / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    (fleet.out_dir / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
     return report
 
 

@@ -3,6 +3,7 @@
 import json
 
 from sitl.fleet import run_fleet
+from sitl.scenario import FaultSpec
 
 from .fleet_helpers import read_csv, scenario
 
@@ -41,3 +42,28 @@ def test_same_seed_gives_identical_csv_and_other_seed_differs(tmp_path):
     assert len(ca) == 3
     assert ca == cb
     assert all(ca[name] != cc[name] for name in ca)
+
+
+KILL_AT_S = 60.0
+ESC_TIMEOUT_S = 0.5
+KILLED = 2
+
+
+def test_killed_autopilot_stops_its_thrusters_and_the_others_go_on(tmp_path):
+    sc = scenario(duration_s=SHORT_S, faults=(FaultSpec(vehicle=KILLED, kill_at_s=KILL_AT_S),))
+    report = run_fleet(sc, tmp_path, quiet=True)
+    rows = read_csv(tmp_path / f"vehicle_{KILLED}.csv")
+    before = [r for r in rows if float(r["t_s"]) < KILL_AT_S]
+    after = [r for r in rows if float(r["t_s"]) >= KILL_AT_S + ESC_TIMEOUT_S]
+    assert any(float(r["esc_cmd_port_pct"]) != 0.0 for r in before)
+    assert after and all(float(r["esc_cmd_port_pct"]) == 0.0 and float(r["esc_cmd_stbd_pct"]) == 0.0 for r in after)
+    assert all(r["autopilot_alive"] in ("0", "False") for r in after)
+    # the rotor spins down through its lag: no thrust left by the end of the run
+    assert abs(float(rows[-1]["thrust_port_N"])) < 0.01 and abs(float(rows[-1]["thrust_stbd_N"])) < 0.01
+    assert report["sim_time_s"] >= SHORT_S  # the run went on after the kill
+    for vid in (1, 3):
+        others = read_csv(tmp_path / f"vehicle_{vid}.csv")
+        late = [r for r in others if float(r["t_s"]) >= SHORT_S - 10.0]
+        assert late and all(r["autopilot_alive"] in ("1", "True") for r in late)
+        assert all(float(r["esc_cmd_port_pct"]) != 0.0 for r in late)
+        assert float(late[-1]["est_s_m"]) > float(next(r for r in others if float(r["t_s"]) >= KILL_AT_S)["est_s_m"]) + 20.0
