@@ -121,6 +121,16 @@ def peak_rss_mb(pid: int) -> float | None:
     return None
 
 
+def cpu_time_s(pid: int) -> float | None:
+    """User + system CPU seconds a live process has used so far, from /proc."""
+    try:
+        # Fields after the parenthesised command name; utime and stime are the 12th and 13th.
+        fields = FsPath(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 class Fleet:
     """Owns every process and socket of one run; `close()` leaves nothing behind."""
 
@@ -136,6 +146,8 @@ class Fleet:
         self.paths: list[Path] = []
         self.wall_time_s = 0.0
         self.peak_rss_mb: dict[str, float | None] = {}
+        # Where the time goes: CPU seconds of the world process and of all autopilots together.
+        self.cpu_time_s: dict[str, float | None] = {}
 
     def say(self, text: str) -> None:
         if not self.quiet:
@@ -211,6 +223,10 @@ class Fleet:
         aps = [peak_rss_mb(p.pid) for p in self.processes.values() if p.poll() is None]
         aps = [m for m in aps if m is not None]
         self.peak_rss_mb["autopilot_max"] = max(aps) if aps else None
+        self.cpu_time_s["world"] = cpu_time_s(os.getpid())
+        cpus = [cpu_time_s(p.pid) for p in self.processes.values() if p.poll() is None]
+        cpus = [c for c in cpus if c is not None]
+        self.cpu_time_s["autopilots_total"] = sum(cpus) if cpus else None
 
     def report(self) -> dict:
         assert self.world is not None and self.run_log is not None
@@ -242,6 +258,7 @@ class Fleet:
             "real_time_factor": w.t_s / self.wall_time_s if self.wall_time_s > 0 else None,
             "speedup": "max" if self.scenario.speedup is None else self.scenario.speedup,
             "peak_rss_mb": self.peak_rss_mb,
+            "cpu_time_s": self.cpu_time_s,
             "vehicles": vehicles,
         }
 

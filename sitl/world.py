@@ -72,11 +72,17 @@ class AutopilotEndpoint:
     expected_can_count: int = 0
 
 
+#: Frames from outside the lockstep (a user's cansend, a dropped autopilot's last frames) are
+#: picked up at this period of simulated time; frames of a live autopilot at each of its ticks.
+UNSYNCED_BUS_POLL_PERIOD_US = 50_000
+
+
 @dataclass
 class VehicleBus:
     bus: can.BusABC
     decoder: codec.TransferDecoder
     escs: list[EscNode]
+    next_poll_us: int = 0
 
 
 class World:
@@ -168,10 +174,22 @@ class World:
             self._await_done(ap, t_us)
         for i, vb in enumerate(self.vbus):
             ap = self.autopilots.get(i)
-            self._service_bus(i, vb, ap if ap in due else None, t_us)
+            if ap in due:
+                self._service_bus(i, vb, ap, t_us)
+            elif t_us >= vb.next_poll_us:
+                # Between lockstep ticks only frames from outside the lockstep can arrive.
+                self._service_bus(i, vb, None, t_us)
+            else:
+                continue
+            vb.next_poll_us = t_us + UNSYNCED_BUS_POLL_PERIOD_US
+        thrust_rows = None
         for i, vb in enumerate(self.vbus):
             for k, esc in enumerate(vb.escs):
-                frames = esc.step(t_us, float(self.thrust_N[i, k]))
+                if t_us < esc.next_event_us():
+                    continue  # most physics steps: nothing is due at this ESC
+                if thrust_rows is None:
+                    thrust_rows = self.thrust_N.tolist()
+                frames = esc.step(t_us, thrust_rows[i][k])
                 for f in frames:
                     vb.bus.send(f)
                     if self.run_log is not None:

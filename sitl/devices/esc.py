@@ -73,6 +73,13 @@ class EscNode:
         self.stopped_at_us = None
         self.commands_applied += 1
 
+    def next_event_us(self) -> int:
+        """Earliest time at which `step` has something to do (a broadcast or the timeout)."""
+        t = min(self._next_status_us, self._next_node_status_us)
+        if self.running and self.last_command_us is not None:
+            t = min(t, self.last_command_us + self._timeout_us)
+        return t
+
     def step(self, t_us: int, thrust_N: float) -> list[can.Message]:
         """Advance the node's own timers to t_us; return the frames it broadcasts now."""
         if self.running and self.last_command_us is not None and t_us - self.last_command_us >= self._timeout_us:
