@@ -59,6 +59,18 @@ class VehicleTrack:
     stats: CrossTrackStats = field(default_factory=CrossTrackStats)
 
 
+@dataclass(frozen=True)
+class TruthSnapshot:
+    """The world's truth at one instant, as plain lists, for a CSV row written later."""
+
+    t_us: int
+    state: list[list[float]]             # per vehicle: medusa state vector (m, rad, m/s, rad/s)
+    current_ne_m_s: tuple[float, float]
+    thrust_N: list[list[float]]          # per vehicle: port, starboard
+    rpm: list[list[float]]
+    commanded_percent: list[list[float]]
+
+
 def _f(x: float, digits: int = 4) -> str:
     # Fixed precision keeps files identical across runs and platforms' repr quirks.
     return f"{x:.{digits}f}"
@@ -87,28 +99,28 @@ class RunLog:
         self._can_writers[i].on_message_received(msg)
         self.can_frames[i] += 1
 
-    def sample(self, world) -> None:
-        if world.t_us == self._last_t_us:
+    def sample(self, snap: "TruthSnapshot", autopilots: dict) -> None:
+        """One CSV row per vehicle: the truth in ``snap`` beside each autopilot's belief at that time."""
+        if snap.t_us == self._last_t_us:
             return
-        self._last_t_us = world.t_us
-        t_s = world.t_s
-        cur = world.current.velocity_ne_m_s
-        rpm = world.bank.rpm
-        cmd = world.bank.commanded_percent
+        self._last_t_us = snap.t_us
+        t_s = snap.t_us / 1e6
+        cur = snap.current_ne_m_s
         for i, w in enumerate(self._csv):
-            x = world.state[i]
-            ap = world.autopilots.get(i)
+            x = snap.state[i]
+            thrust, rpm, cmd = snap.thrust_N[i], snap.rpm[i], snap.commanded_percent[i]
+            ap = autopilots.get(i)
             b = ap.belief if ap is not None else None
             alive = int(ap is not None and ap.alive)
             track = self.tracks[i]
-            cross_m, straight = self._cross_track(track, float(x[medusa.X_M]), float(x[medusa.Y_M]))
+            cross_m, straight = self._cross_track(track, x[medusa.X_M], x[medusa.Y_M])
             if cross_m is not None and straight and t_s >= CROSS_TRACK_SETTLE_S and b is not None and b.mission_state == 1:
                 track.stats.add(cross_m)
             w.writerow((
                 _f(t_s, 2), _f(x[0]), _f(x[1]), _f(x[2]), _f(x[3]), _f(x[4]), _f(x[5]),
                 _f(cur[0]), _f(cur[1]),
-                _f(world.thrust_N[i, 0], 3), _f(world.thrust_N[i, 1], 3), _f(rpm[i, 0], 1), _f(rpm[i, 1], 1),
-                _f(cmd[i, 0], 2), _f(cmd[i, 1], 2),
+                _f(thrust[0], 3), _f(thrust[1], 3), _f(rpm[0], 1), _f(rpm[1], 1),
+                _f(cmd[0], 2), _f(cmd[1], 2),
                 _f(b.north_m) if b else "", _f(b.east_m) if b else "", _f(b.psi_rad) if b else "",
                 _f(b.u_m_s) if b else "", _f(b.s_m, 3) if b else "", _f(b.cross_track_m) if b else "",
                 b.mission_state if b else "",

@@ -13,6 +13,15 @@ and writes the run log. Autopilots run in their own processes in lockstep:
 
 so nothing in a run depends on how the OS schedules the processes: same seed, same run.
 
+Pipelining: an autopilot's RawCommand of the tick at t acts on its thruster only after the
+thruster's pure delay (0.345 s), which is longer than a tick (50 ms). So when the delay is
+at least the tick period, the world sends TICK(t), steps the physics of [t, t + tick) while
+the autopilot computes, and reads DONE(t) and the tick's CAN frames (applied at their time
+t) just before TICK(t + tick). The result is the same run as the strict order, with the two
+processes working at once. CSV rows and CAN log lines of that interval wait for the DONE,
+so logs stay in simulated-time order with the belief of their own instant; a fault
+injection that falls inside an outstanding tick takes effect at the tick's end.
+
 An autopilot that exits (its socket closes) or does not answer within
 `lockstep_timeout_s` of wall time is dropped from the lockstep; its vehicle keeps being
 simulated with whatever its ESCs do (they stop the thrusters after their command
@@ -41,6 +50,7 @@ from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
 from sitl.pacer import Pacer
+from sitl.run_log import TruthSnapshot
 from sitl.scenario import Scenario
 
 log = logging.getLogger("sitl.world")
@@ -83,6 +93,7 @@ class VehicleBus:
     decoder: codec.TransferDecoder
     escs: list[EscNode]
     next_poll_us: int = 0
+    log_backlog: list[can.Message] = field(default_factory=list)
 
 
 class World:
@@ -132,6 +143,10 @@ class World:
         self._next_log_us = 0
         self._kills = sorted((round(f.kill_at_s * US_PER_S), f.vehicle) for f in scenario.faults)
         self.pacer = Pacer(scenario.speedup)
+        self._thruster_delay_us = round(thruster_params.delay_s * US_PER_S)
+        # vehicle index -> (autopilot, tick time) of ticks sent whose DONE is not read yet
+        self._outstanding: dict[int, tuple[AutopilotEndpoint, int]] = {}
+        self._deferred_rows: list[TruthSnapshot] = []
         self.on_progress: Callable[[World], None] | None = None
         self.ticks_sent = 0
 
@@ -162,25 +177,42 @@ class World:
             if self.on_progress is not None and self.t_us >= next_progress_us:
                 next_progress_us += progress_period_us
                 self.on_progress(self)
+        self.finish()
+
+    def finish(self) -> None:
+        """Collect every tick still outstanding and write the last log row."""
+        for ap, tick_t_us in list(self._outstanding.values()):
+            self._collect(ap, tick_t_us)
+        self._outstanding.clear()
+        self._flush_deferred_rows()
         self._write_log(force=True)
 
     def step(self) -> None:
         t_us = self.t_us
+        # DONE of a pipelined tick is needed before that autopilot's next tick, not sooner.
+        for index, (ap, tick_t_us) in list(self._outstanding.items()):
+            if t_us >= tick_t_us + ap.tick_period_us:
+                del self._outstanding[index]
+                self._collect(ap, tick_t_us)
+        if not self._outstanding:
+            self._flush_deferred_rows()
         self._inject_faults(t_us)
-        due = [ap for ap in self.autopilots.values() if ap.alive and t_us >= ap.next_tick_us]
-        for ap in due:
-            self._send_tick(ap, t_us)
-        for ap in due:
-            self._await_done(ap, t_us)
-        for i, vb in enumerate(self.vbus):
-            ap = self.autopilots.get(i)
-            if ap in due:
-                self._service_bus(i, vb, ap, t_us)
-            elif t_us >= vb.next_poll_us:
-                # Between lockstep ticks only frames from outside the lockstep can arrive.
-                self._service_bus(i, vb, None, t_us)
-            else:
+        for ap in self.autopilots.values():
+            if not (ap.alive and t_us >= ap.next_tick_us):
                 continue
+            self._send_tick(ap, t_us)
+            if ap.tick_period_us <= self._thruster_delay_us:
+                # The autopilot's commands of this tick cannot act on the thrusters before
+                # the pure thruster delay has passed, so the world steps the tick's physics
+                # while the autopilot computes, and collects its answer before the next tick.
+                self._outstanding[ap.vehicle_index] = (ap, t_us)
+            else:
+                self._collect(ap, t_us)
+        for i, vb in enumerate(self.vbus):
+            if i in self._outstanding or t_us < vb.next_poll_us:
+                continue
+            # Between lockstep ticks only frames from outside the lockstep can arrive.
+            self._service_bus(i, vb, None, t_us)
             vb.next_poll_us = t_us + UNSYNCED_BUS_POLL_PERIOD_US
         thrust_rows = None
         for i, vb in enumerate(self.vbus):
@@ -192,8 +224,7 @@ class World:
                 frames = esc.step(t_us, thrust_rows[i][k])
                 for f in frames:
                     vb.bus.send(f)
-                    if self.run_log is not None:
-                        self.run_log.can_frame(i, f)
+                    self._log_frame(i, vb, f)
         self._write_log()
         # Physics from t to t + dt with the thrust the ESCs produce over this step.
         self.thrust_N = self.bank.step(t_us)
@@ -215,6 +246,7 @@ class World:
     def _send_tick(self, ap: AutopilotEndpoint, t_us: int) -> None:
         vb = self.vbus[ap.vehicle_index]
         ap.seq += 1
+        ap.next_tick_us += ap.tick_period_us
         tick = ls.Tick(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), tuple(ap.pending))
         ap.pending.clear()
         try:
@@ -222,6 +254,27 @@ class World:
             self.ticks_sent += 1
         except OSError as exc:
             self._drop(ap, t_us, f"lockstep send failed: {exc}")
+
+    def _collect(self, ap: AutopilotEndpoint, tick_t_us: int) -> None:
+        """The autopilot's DONE for its tick at tick_t_us, then its CAN frames of that tick."""
+        i = ap.vehicle_index
+        vb = self.vbus[i]
+        self._await_done(ap, tick_t_us)
+        self._service_bus(i, vb, ap, tick_t_us)
+        # Frames the world sent while the tick was outstanding come after the tick's own
+        # in the log, which is their order in simulated time.
+        for f in vb.log_backlog:
+            self._log_frame(i, vb, f)
+        vb.log_backlog.clear()
+        vb.next_poll_us = tick_t_us + UNSYNCED_BUS_POLL_PERIOD_US
+
+    def _log_frame(self, i: int, vb: VehicleBus, f: can.Message) -> None:
+        if self.run_log is None:
+            return
+        if i in self._outstanding:
+            vb.log_backlog.append(f)
+        else:
+            self.run_log.can_frame(i, f)
 
     def _await_done(self, ap: AutopilotEndpoint, t_us: int) -> None:
         if not ap.alive:
@@ -241,7 +294,6 @@ class World:
             self._drop(ap, t_us, f"unexpected lockstep reply {reply!r}")
             return
         ap.belief = reply.belief
-        ap.next_tick_us += ap.tick_period_us
         ap.expected_can_count = reply.can_tx_count
 
     def _service_bus(self, i: int, vb: VehicleBus, ap: AutopilotEndpoint | None, t_us: int) -> None:
@@ -273,6 +325,8 @@ class World:
 
     def _inject_faults(self, t_us: int) -> None:
         while self._kills and self._kills[0][0] <= t_us:
+            if self._kills[0][1] - 1 in self._outstanding:
+                return  # at its next tick boundary, so the kill lands at the same point every run
             _, vehicle_id = self._kills.pop(0)
             ap = self.autopilots.get(vehicle_id - 1)
             if ap is not None and ap.process is not None and ap.alive:
@@ -286,7 +340,23 @@ class World:
             return
         if not force:
             self._next_log_us += self._log_period_us
-        self.run_log.sample(self)
+        snap = TruthSnapshot(
+            t_us=self.t_us,
+            state=self.state.tolist(),
+            current_ne_m_s=tuple(self.current.velocity_ne_m_s.tolist()),
+            thrust_N=self.thrust_N.tolist(),
+            rpm=self.bank.rpm.tolist(),
+            commanded_percent=self.bank.commanded_percent.tolist(),
+        )
+        if self._outstanding:
+            self._deferred_rows.append(snap)  # the beliefs at this time are still being computed
+        else:
+            self.run_log.sample(snap, self.autopilots)
+
+    def _flush_deferred_rows(self) -> None:
+        for snap in self._deferred_rows:
+            self.run_log.sample(snap, self.autopilots)
+        self._deferred_rows.clear()
 
 
 def _sender_id(bus: can.BusABC) -> int:
