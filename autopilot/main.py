@@ -22,9 +22,11 @@ from pathlib import Path
 import can
 
 from autopilot.links.esc_link import EscLink
+from autopilot.links.ground_link import GroundLink
+from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
 from autopilot.links.lockstep_client import LockstepClient
 from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
-from autopilot.mission.wpl import mission_from_items, read_wpl
+from autopilot.mission.wpl import mission_from_items, read_wpl, waypoint_seqs
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
 from autopilot.vehicle import Vehicle
@@ -34,16 +36,26 @@ log = logging.getLogger("autopilot")
 # How long (wall time) the autopilot waits for the world's CAN frames of a tick
 # before it gives up on the world.
 CAN_SYNC_TIMEOUT_S = 10.0
+LOOPBACK = "127.0.0.1"
+SIGNING_KEY_BYTES = 32
 
 
-def task_table(v: Vehicle, p: ParamStore) -> list[Task]:
-    """Every periodic task of the firmware, in the order they run within a tick."""
-    return [
+def task_table(v: Vehicle, p: ParamStore, ground: GroundLink | None) -> list[Task]:
+    """Every periodic task of the firmware, in the order they run within a tick.
+
+    The ground link's telemetry streams follow, one task per MAVLink message at its
+    default rate (autopilot.mavlink.telemetry.DEFAULT_STREAM_RATES_HZ); a ground station
+    changes them with MAV_CMD_SET_MESSAGE_INTERVAL.
+    """
+    tasks = [
         #     name            rate (Hz)                  function
         Task("control",      p["CTRL_RATE_HZ"],         v.control_task),
         Task("esc_command",  p["ESC_CMD_RATE_HZ"],      v.esc_command_task),
         Task("esc_monitor",  p["ESC_MON_RATE_HZ"],      v.esc_monitor_task),
     ]
+    if ground is not None:
+        tasks += ground.stream_tasks()
+    return tasks
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -56,7 +68,38 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--params", type=Path, help="parameter file, read at boot and written on every change")
     ap.add_argument("--origin", default=None, help="geodetic origin LAT,LON in degrees of the local frame")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="parameter override")
+    ap.add_argument("--mavlink-port", type=int, default=None,
+                    help=f"UDP port on 127.0.0.1 of the MAVLink endpoint (default {VEHICLE_PORT_BASE} + vehicle id)")
+    ap.add_argument("--gcs", default=f"{GCS_ADDRESS[0]}:{GCS_ADDRESS[1]}",
+                    help="HOST:PORT (loopback) that also gets all telemetry; 'none' for no such copy")
+    ap.add_argument("--no-mavlink", action="store_true", help="run without a ground link")
+    ap.add_argument("--signing-key", default=None, metavar="HEX|FILE",
+                    help="MAVLink 2 signing key: 64 hex digits, or a file holding them")
+    ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
     return ap.parse_args(argv)
+
+
+def read_signing_key(text: str | None) -> bytes | None:
+    """A 32-byte key from 64 hex digits or from a file that holds them."""
+    if text is None:
+        return None
+    candidate = text.strip()
+    if not all(c in "0123456789abcdefABCDEF" for c in candidate) or len(candidate) != 2 * SIGNING_KEY_BYTES:
+        candidate = Path(text).read_text().strip()
+    try:
+        key = bytes.fromhex(candidate)
+    except ValueError:
+        key = b""
+    if len(key) != SIGNING_KEY_BYTES:
+        raise ValueError(f"a signing key is {2 * SIGNING_KEY_BYTES} hex digits")
+    return key
+
+
+def _address(text: str) -> tuple[str, int] | None:
+    if text == "none":
+        return None
+    host, _, port = text.rpartition(":")
+    return host, int(port)
 
 
 def build_params(args: argparse.Namespace) -> ParamStore:
@@ -78,9 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         params = build_params(args)
         origin = GeodeticOrigin(*(float(x) for x in args.origin.split(","))) if args.origin else DEFAULT_ORIGIN
-        mission = None
-        if args.mission is not None:
-            mission = mission_from_items(read_wpl(args.mission), origin, params["MIS_SPEED_M_S"])
+        mission_items = read_wpl(args.mission) if args.mission is not None else None
+        signing_key = read_signing_key(args.signing_key)
+        gcs_address = _address(args.gcs)
     except (ValueError, OSError) as exc:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
         return 2
@@ -89,8 +132,27 @@ def main(argv: list[str] | None = None) -> int:
     bus_options = {"sim_time": True} if args.can_interface == "udp_loopback" else {}
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **bus_options)
     esc = EscLink(bus, params.get_int("CAN_NODE_ID"))
-    vehicle = Vehicle(params, esc, mission)
-    scheduler = Scheduler(task_table(vehicle, params))
+    vehicle = Vehicle(params, esc, None)
+    ground = None
+    try:
+        if not args.no_mavlink:
+            port = args.mavlink_port if args.mavlink_port is not None else VEHICLE_PORT_BASE + args.vehicle_id
+            endpoint = MavlinkEndpoint(args.vehicle_id, bind_address=(LOOPBACK, port), gcs_address=gcs_address,
+                                       signing_key=signing_key, tlog_path=args.tlog)
+            ground = GroundLink(vehicle, params, endpoint, origin)
+        if mission_items is not None:
+            if ground is not None:
+                ground.mission.load(mission_items)
+            m = mission_from_items(mission_items, origin, params["MIS_SPEED_M_S"])
+            vehicle.load_mission(m, waypoint_seqs(mission_items))
+            if params.get_int("MIS_AUTOSTART"):
+                vehicle.arm()
+                vehicle.start_mission()
+    except (ValueError, OSError) as exc:
+        print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
+        bus.shutdown()
+        return 2
+    scheduler = Scheduler(task_table(vehicle, params, ground))
     tick_period_us = round(US_PER_S / params["SCHED_LOOP_HZ"])
 
     host, _, port = args.lockstep.rpartition(":")
@@ -101,7 +163,11 @@ def main(argv: list[str] | None = None) -> int:
             esc.sync(tick.world_can_sender_id, tick.world_can_tx_count, CAN_SYNC_TIMEOUT_S)
             for reading in tick.readings:
                 vehicle.ingest_reading(reading)
+            if ground is not None:
+                ground.service(tick.t_us)
             scheduler.run(tick.t_us)
+            if ground is not None:
+                ground.report()
             client.done(tick.seq, esc.tx_count, vehicle.belief())
     except (ConnectionError, TimeoutError) as exc:
         log.warning("vehicle %d: lockstep ended: %s", args.vehicle_id, exc)
@@ -110,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         client.close()
         bus.shutdown()
+        if ground is not None:
+            ground.close()
     return 0
 
 

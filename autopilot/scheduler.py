@@ -30,6 +30,7 @@ class Task:
     next_due_us: int = field(init=False, default=0)
     last_run_us: int | None = field(init=False, default=None)
     runs: int = field(init=False, default=0)
+    enabled: bool = True  # e.g. a telemetry stream switched off by SET_MESSAGE_INTERVAL -1
 
     def __post_init__(self) -> None:
         self.set_rate(self.rate_hz)
@@ -55,7 +56,7 @@ class Scheduler:
     def run(self, t_us: int) -> None:
         t_s = t_us / US_PER_S
         for task in self.tasks:
-            if t_us < task.next_due_us:
+            if t_us < task.next_due_us or not task.enabled:
                 continue
             dt_s = (t_us - task.last_run_us) / US_PER_S if task.last_run_us is not None else task.period_us / US_PER_S
             task.fn(t_s, dt_s)

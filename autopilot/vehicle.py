@@ -20,7 +20,21 @@ from autopilot.mission.path import Path, build_path
 from autopilot.mission.wpl import Mission
 from autopilot.nav.filter import NavEstimate, NavFilter, NavFilterParams
 from autopilot.params import ParamStore
+from pymavlink.dialects.v20 import common as mavlink2
+
 from messages import lockstep as ls
+
+SEVERITY_INFO = mavlink2.MAV_SEVERITY_INFO
+
+
+@dataclass(frozen=True)
+class CoopStart:
+    """A cooperative start as commanded by MAV_CMD_MEDUSA_COOP_START (used by issue 4's laws)."""
+
+    start_time_s: float           # on the shared (simulated) clock
+    formation_speed_per_s: float  # u_L, the desired rate of gamma; 0 = from mission speed / length
+    comms_mode: int               # MEDUSA_COMMS_MODE
+    periodic_rate_hz: float
 
 
 @dataclass
@@ -49,23 +63,106 @@ class Vehicle:
         self.cross_track_m = 0.0
         self.estimate: NavEstimate | None = None
         self.readings_rejected = 0
+        self.armed = False
+        self.paused = False
+        self.coop: CoopStart | None = None
+        # Item seq of each path waypoint (item 0 is home) and the arc length where it is passed.
+        self.waypoint_seqs: list[int] = []
+        self.waypoint_s_m: list[float] = []
+        self.next_waypoint = 0
+        #: item seqs reached since the ground link last looked (MISSION_ITEM_REACHED)
+        self.reached_seqs: list[int] = []
+        #: (MAV_SEVERITY, text) events for STATUSTEXT
+        self.events: list[tuple[int, str]] = []
+        self.t_s = 0.0
         if mission is not None:
             self.load_mission(mission)
             if params.get_int("MIS_AUTOSTART"):
+                self.armed = True
                 self.start_mission()
 
     # ------------------------------------------------------------ mission
-    def load_mission(self, mission: Mission) -> None:
+    def load_mission(self, mission: Mission, waypoint_seqs: list[int] | None = None) -> None:
+        """Replace the mission; a running mission stops and waits for a new start."""
         self.path = build_path(mission.waypoints_ne_m, mission.turn_radii_m)
-        self.speed_m_s = mission.speed_m_s or self.params["MIS_SPEED_M_S"]
+        self.speed_m_s = mission.speed_m_s
         self.s_m = 0.0
         self.s_initialised = False
         self.mission_state = ls.MISSION_IDLE
+        self.paused = False
+        self.coop = None
+        n_wp = len(mission.waypoints_ne_m)
+        self.waypoint_seqs = list(waypoint_seqs) if waypoint_seqs is not None else list(range(1, n_wp + 1))
+        self.waypoint_s_m = waypoint_arc_lengths_m(self.path, mission.waypoints_ne_m)
+        self.next_waypoint = 0
 
-    def start_mission(self) -> None:
+    def clear_mission(self) -> None:
+        self.path = None
+        self.mission_state = ls.MISSION_IDLE
+        self.paused = False
+        self.coop = None
+        self.waypoint_seqs = []
+        self.waypoint_s_m = []
+
+    def start_mission(self, first_seq: int = 0) -> None:
+        """Run the mission from item ``first_seq`` (0 or 1: from the start)."""
         if self.path is None:
             raise RuntimeError("no mission loaded")
+        if not self.armed:
+            raise RuntimeError("not armed")
+        self.next_waypoint = 0
+        self.s_m = 0.0
+        self.s_initialised = False
+        for k, seq in enumerate(self.waypoint_seqs):
+            if seq >= first_seq:
+                break
+            # Start on the leg that leads to item first_seq.
+            self.next_waypoint = k + 1
+            self.s_m = self.waypoint_s_m[k]
+            self.s_initialised = True
+        self.paused = False
         self.mission_state = ls.MISSION_ACTIVE
+        self.events.append((SEVERITY_INFO, f"mission started at item {max(first_seq, 1)}"))
+
+    def start_cooperative(self, coop: CoopStart) -> None:
+        """Arm the cooperative start: the mission runs from the start at ``coop.start_time_s``."""
+        if self.path is None:
+            raise RuntimeError("no mission loaded")
+        if not self.armed:
+            raise RuntimeError("not armed")
+        self.coop = coop
+        self.mission_state = ls.MISSION_IDLE
+        self.s_m = 0.0
+        self.s_initialised = False
+        self.next_waypoint = 0
+        self.paused = False
+        self.events.append((SEVERITY_INFO, f"cooperative start at t={coop.start_time_s:.2f} s"))
+
+    def pause(self) -> None:
+        if self.mission_state != ls.MISSION_ACTIVE:
+            raise RuntimeError("no mission running")
+        self.paused = True
+        self.events.append((SEVERITY_INFO, "mission paused"))
+
+    def resume(self) -> None:
+        if self.mission_state != ls.MISSION_ACTIVE or not self.paused:
+            raise RuntimeError("mission is not paused")
+        self.paused = False
+        self.events.append((SEVERITY_INFO, "mission continued"))
+
+    def arm(self) -> None:
+        self.armed = True
+        self.events.append((SEVERITY_INFO, "armed"))
+
+    def disarm(self) -> None:
+        """Thrusters off; a running mission stops (a new start begins it again)."""
+        self.armed = False
+        if self.mission_state == ls.MISSION_ACTIVE:
+            self.mission_state = ls.MISSION_IDLE
+        self.coop = None
+        self.paused = False
+        self._idle()
+        self.events.append((SEVERITY_INFO, "disarmed"))
 
     # ---------------------------------------------------------- sensors
     def ingest_reading(self, r: ls.SensorSample) -> None:
@@ -86,7 +183,12 @@ class Vehicle:
         """Path following, then the inner loops, then thrust allocation."""
         est = self.nav.estimate(t_s)
         self.estimate = est
-        if self.mission_state != ls.MISSION_ACTIVE or self.path is None or not est.valid:
+        self.t_s = t_s
+        if self.coop is not None and self.mission_state == ls.MISSION_IDLE and t_s >= self.coop.start_time_s:
+            self.mission_state = ls.MISSION_ACTIVE
+            self.events.append((SEVERITY_INFO, "cooperative mission running"))
+        if (not self.armed or self.paused or self.mission_state != ls.MISSION_ACTIVE
+                or self.path is None or not est.valid):
             self._idle()
             return
         path = self.path
@@ -100,8 +202,14 @@ class Vehicle:
         pf = path_following.update(est.north_m, est.east_m, course, ground_speed, path, self.s_m, self._lapierre_gains())
         self.s_m = min(path.length_m, max(0.0, self.s_m + pf.s_dot_m_s * dt_s))
         self.cross_track_m = pf.y1_m
-        if self.s_m >= path.length_m - self.params["MIS_END_TOL_M"]:
+        complete = self.s_m >= path.length_m - self.params["MIS_END_TOL_M"]
+        while self.next_waypoint < len(self.waypoint_s_m) and (
+                complete or self.s_m >= self.waypoint_s_m[self.next_waypoint]):
+            self.reached_seqs.append(self.waypoint_seqs[self.next_waypoint])
+            self.next_waypoint += 1
+        if complete:
             self.mission_state = ls.MISSION_COMPLETE
+            self.events.append((SEVERITY_INFO, "mission complete"))
             self._idle()
             return
         force_N = self.surge.update(self.speed_m_s, est.u_m_s, dt_s)
@@ -117,6 +225,13 @@ class Vehicle:
             k for k in range(2)
             if k not in self.esc.esc or t_s - self.esc.esc[k].t_s > self.params["ESC_STATUS_TMO_S"]
         ]
+
+    def on_param_changed(self, name: str) -> None:
+        """A parameter was set over MAVLink: rebuild what was derived from it at start."""
+        if name.startswith("SPD_"):
+            self.surge = inner_loops.SurgeSpeedPI(self._surge_gains(), self.model)
+        elif name.startswith("YAW_"):
+            self.yaw = self._make_yaw_controller()
 
     # ----------------------------------------------------------- helpers
     def belief(self) -> ls.Belief:
@@ -160,6 +275,27 @@ class Vehicle:
         p = self.params
         return path_following.LapierreGains(k1=p["PF_K1"], k2=p["PF_K2"], k3=p["PF_K3"],
                                             theta_a_rad=p["PF_THETA_A_RAD"], k_delta=p["PF_K_DELTA"])
+
+
+def waypoint_arc_lengths_m(path: Path, waypoints_ne_m: list[tuple[float, float]]) -> list[float]:
+    """Arc length at which each waypoint counts as passed: its closest point on the path.
+
+    A filleted corner is passed at the middle of its arc. The search for waypoint k starts
+    from waypoint k-1's arc length, so a lawnmower's neighbouring lanes are never confused.
+    """
+    out: list[float] = []
+    s_prev = 0.0
+    for k, (n, e) in enumerate(waypoints_ne_m):
+        if k == 0:
+            s = 0.0
+        elif k == len(waypoints_ne_m) - 1:
+            s = path.length_m
+        else:
+            leg_m = math.hypot(n - waypoints_ne_m[k - 1][0], e - waypoints_ne_m[k - 1][1])
+            s = path.closest_s(n, e, s_hint=s_prev + leg_m / 2, window_m=leg_m)
+        out.append(max(s, s_prev))
+        s_prev = out[-1]
+    return out
 
 
 def wrap_pi(a_rad: float) -> float:

@@ -40,10 +40,11 @@ from autopilot.mission.wpl import mission_from_items, read_wpl
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from sitl.dynamics import medusa
-from sitl.pacer import wall_clock_s
+from sitl.ground_setup import GroundSetup
+from sitl.pacer import Pacer, wall_clock_s
 from sitl.run_log import RunLog
 from sitl.scenario import Scenario, load_scenario, parse_speedup
-from sitl.world import AutopilotEndpoint, World
+from sitl.world import US_PER_S, AutopilotEndpoint, World
 
 LOOPBACK = "127.0.0.1"
 CAN_INTERFACE = "udp_loopback"
@@ -102,6 +103,15 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
         "--params", str(out_dir / "params" / f"vehicle_{vehicle_id}.param"),
         "--origin", f"{scenario.origin_lat_deg},{scenario.origin_lon_deg}",
     ]
+    cmd += ["--mavlink-port", str(scenario.mavlink_port_base + vehicle_id),
+            "--gcs", f"{LOOPBACK}:{scenario.gcs_port}" if scenario.gcs_port else "none",
+            "--tlog", str(out_dir / f"vehicle_{vehicle_id}.tlog")]
+    if scenario.signing_key_hex:
+        key_file = out_dir / "signing.key"
+        if not key_file.exists():
+            key_file.touch(mode=0o600)
+            key_file.write_text(scenario.signing_key_hex + "\n")
+        cmd += ["--signing-key", str(key_file)]
     if mission is not None:
         cmd += ["--mission", str(mission)]
     for name, value in scenario.autopilot_params.items():
@@ -144,6 +154,7 @@ class Fleet:
         self.world: World | None = None
         self.run_log: RunLog | None = None
         self.paths: list[Path] = []
+        self.uploads: dict[int, FsPath] = {}  # vehicle id -> mission file the ground station uploads
         self.wall_time_s = 0.0
         self.peak_rss_mb: dict[str, float | None] = {}
         # Where the time goes: CPU seconds of the world process and of all autopilots together.
@@ -166,10 +177,21 @@ class Fleet:
         self.say(f"fleet: world lockstep server on tcp {LOOPBACK}:{port}, physics {sc.physics_rate_hz:g} Hz, "
                  f"speed-up {'max' if sc.speedup is None else f'{sc.speedup:g}x'}")
         for vid in range(1, sc.vehicles + 1):
-            mission = None if sc.no_mission else self.out_dir / "missions" / f"vehicle_{vid}.waypoints"
+            planned = self.out_dir / "missions" / f"vehicle_{vid}.waypoints"
+            if sc.no_mission:
+                mission, how = None, "none (waiting for a ground station)"
+            elif sc.mission_upload == "file":
+                mission, how = planned, f"{planned} at boot"
+            else:
+                mission, how = None, f"{planned} over MAVLink"
+                self.uploads[vid] = planned
             self.processes[vid] = spawn_autopilot(vid, sc, port, self.out_dir, mission)
             self.say(f"fleet: vehicle {vid}: autopilot pid {self.processes[vid].pid}, "
-                     f"CAN udp {LOOPBACK}:{sc.can_port_base + vid}, mission {mission or 'none'}")
+                     f"MAVLink udp {LOOPBACK}:{sc.mavlink_port_base + vid}, "
+                     f"CAN udp {LOOPBACK}:{sc.can_port_base + vid}, mission {how}")
+        if sc.gcs_port:
+            self.say(f"fleet: telemetry of every vehicle also goes to udp {LOOPBACK}:{sc.gcs_port} "
+                     f"(a ground station listening there sees them all, by system id)")
         self._accept_autopilots()
 
     def _accept_autopilots(self) -> None:
@@ -201,10 +223,34 @@ class Fleet:
         self.world.on_progress = self._progress
         t0 = wall_clock_s()
         try:
+            if self.uploads:
+                self._ground_setup()
             self.world.run(self.scenario.duration_s)
         finally:
             self.wall_time_s = wall_clock_s() - t0
             self._measure_memory()
+
+    def _ground_setup(self) -> None:
+        """Step the world at the setup pace while the ground station uploads and starts."""
+        assert self.world is not None
+        sc = self.scenario
+        world = self.world
+        setup = GroundSetup(sc, self.uploads)
+        world.pacer = Pacer(sc.setup_speedup)
+        setup.start()
+        start_us = round(sc.coop_start_s * US_PER_S)
+        while not setup.done.is_set():
+            if world.t_us >= start_us:
+                # The vehicles answer only while the world runs, so waiting longer is no use.
+                raise RuntimeError(f"ground setup was not finished at the cooperative start "
+                                   f"(t={sc.coop_start_s:g} s); raise coop_start_s or setup_speedup")
+            world.step()
+        setup.join()
+        if setup.error is not None:
+            raise RuntimeError(f"ground setup failed: {setup.error}")
+        for line in setup.log:
+            self.say(f"fleet: ground station: {line}")
+        world.pacer = Pacer(sc.speedup)
 
     def _progress(self, world: World) -> None:
         parts = []

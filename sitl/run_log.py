@@ -21,6 +21,7 @@ from pathlib import Path as FsPath
 import can
 
 from autopilot.mission.path import Path
+from messages import lockstep as ls
 from sitl.dynamics import medusa
 
 CSV_COLUMNS = (
@@ -30,7 +31,8 @@ CSV_COLUMNS = (
     "est_north_m", "est_east_m", "est_psi_rad", "est_u_m_s", "est_s_m", "est_cross_track_m", "mission_state",
     "cross_track_m", "on_straight", "autopilot_alive",
 )
-# Cross-track statistics start after the vehicle has settled onto its path.
+# Cross-track statistics start this long after the vehicle's mission started, once it has
+# settled onto its path.
 CROSS_TRACK_SETTLE_S = 30.0
 # Window for the local closest-point search, so a vehicle never snaps to another lane.
 CLOSEST_POINT_WINDOW_M = 20.0
@@ -57,6 +59,7 @@ class VehicleTrack:
     path: Path | None
     s_hint_m: float | None = None
     stats: CrossTrackStats = field(default_factory=CrossTrackStats)
+    mission_started_s: float | None = None  # first row with the mission running
 
 
 @dataclass(frozen=True)
@@ -114,7 +117,11 @@ class RunLog:
             alive = int(ap is not None and ap.alive)
             track = self.tracks[i]
             cross_m, straight = self._cross_track(track, x[medusa.X_M], x[medusa.Y_M])
-            if cross_m is not None and straight and t_s >= CROSS_TRACK_SETTLE_S and b is not None and b.mission_state == 1:
+            running = b is not None and b.mission_state == ls.MISSION_ACTIVE
+            if running and track.mission_started_s is None:
+                track.mission_started_s = t_s
+            if (cross_m is not None and straight and running
+                    and t_s - track.mission_started_s >= CROSS_TRACK_SETTLE_S):
                 track.stats.add(cross_m)
             w.writerow((
                 _f(t_s, 2), _f(x[0]), _f(x[1]), _f(x[2]), _f(x[3]), _f(x[4]), _f(x[5]),

@@ -69,6 +69,15 @@ class Scenario:
     origin_lon_deg: float = -9.2232
     stop_when_complete: bool = True
     no_mission: bool = False
+    # How missions reach the vehicles: "mavlink" (the launcher uploads them as a ground
+    # station, arms and sends the cooperative start) or "file" (given at boot, autostarted).
+    mission_upload: str = "mavlink"
+    coop_start_s: float = 20.0       # simulated time of the cooperative start (mavlink upload)
+    setup_speedup: float = 4.0       # pace of the world while the ground station sets up the fleet
+    setup_timeout_s: float = 10.0    # wall seconds a ground-station step may take
+    mavlink_port_base: int = 14600   # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
+    gcs_port: int = 14550            # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
+    signing_key_hex: str = ""        # 64 hex digits: every vehicle signs and requires signed writes
     lawnmower: LawnmowerSpec = LawnmowerSpec()
     current: CurrentSpec = CurrentSpec()
     sensors: NavSensorParams = NavSensorParams()
@@ -101,6 +110,24 @@ class Scenario:
             raise ValueError("log_rate_hz must be positive and at most physics_rate_hz")
         if not 1024 <= self.can_port_base <= 65535 - self.vehicles:
             raise ValueError("can_port_base out of range")
+        if self.mission_upload not in ("mavlink", "file"):
+            raise ValueError(f"mission_upload must be 'mavlink' or 'file', got {self.mission_upload!r}")
+        if not (self.coop_start_s >= 0 and math.isfinite(self.coop_start_s)):
+            raise ValueError("coop_start_s must be a finite time >= 0 s")
+        if not (self.setup_speedup > 0 and math.isfinite(self.setup_speedup)):
+            raise ValueError("setup_speedup must be a positive factor")
+        if not self.setup_timeout_s > 0:
+            raise ValueError("setup_timeout_s must be positive")
+        if not 1024 <= self.mavlink_port_base <= 65535 - self.vehicles:
+            raise ValueError("mavlink_port_base out of range")
+        if not (self.gcs_port == 0 or 1024 <= self.gcs_port <= 65535):
+            raise ValueError("gcs_port must be 0 (off) or a port 1024..65535")
+        if self.signing_key_hex:
+            try:
+                if len(bytes.fromhex(self.signing_key_hex)) != 32:
+                    raise ValueError
+            except ValueError:
+                raise ValueError("signing_key_hex must be 64 hex digits") from None
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")

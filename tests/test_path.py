@@ -160,3 +160,19 @@ def test_path_rejects_non_contiguous_segments():
     b = Line(12.0, 10.0, (10.0, 0.0), 0.0)
     with pytest.raises(ValueError, match="segment 1"):
         Path([a, b])
+
+
+def test_fillets_overlapping_by_wire_rounding_are_shrunk_to_fit():
+    # A U-turn of radius 10 m across a lane spacing of 20 m, with the lane change leg
+    # 1 cm short as degE7 rounding makes it: still one continuous path.
+    from autopilot.mission.path import FILLET_FIT_TOLERANCE_M, build_path
+    short_m = 0.01
+    wps = [(0.0, 0.0), (100.0, 0.0), (100.0, 20.0 - short_m), (0.0, 20.0 - short_m)]
+    path = build_path(wps, [0.0, 10.0, 10.0, 0.0])
+    radius_m = 10.0 - short_m / 2  # both fillets shrunk to half the 19.99 m leg
+    assert path.length_m == pytest.approx(2 * (100.0 - radius_m) + math.pi * radius_m, abs=1e-6)
+    n, e = path.point(path.length_m)
+    assert (n, e) == pytest.approx((0.0, 20.0 - short_m), abs=1e-9)
+    with pytest.raises(ValueError, match="need"):
+        build_path([(0.0, 0.0), (100.0, 0.0), (100.0, 20.0 - 2 * FILLET_FIT_TOLERANCE_M), (0.0, 20.0)],
+                   [0.0, 10.0, 10.0, 0.0])

@@ -274,6 +274,16 @@ class MissionServer:
             return [self._count(tx.partner, tx.count, mav.MAV_MISSION_TYPE_MISSION)]
         return []  # the GCS drives a started download; we only wait for it
 
+    def load(self, items: list[MissionItem]) -> None:
+        """Install a mission that did not come over MAVLink (a file given at boot).
+
+        Raises ValueError with the vehicle's reason if ``validate`` refuses it.
+        """
+        error = self.validate(list(items))
+        if error is not None:
+            raise ValueError(error)
+        self._write_mission(list(items))
+
     def set_current(self, seq: int) -> bool:
         """Make ``seq`` the current item if it is in the mission; False (no change) if not."""
         if isinstance(seq, bool) or not isinstance(seq, int) or not 0 <= seq < len(self.items):

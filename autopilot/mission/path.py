@@ -29,6 +29,10 @@ from typing import Sequence
 
 #: Segments (and fillet overhangs) shorter than this are treated as zero length.
 DEGENERATE_LENGTH_M = 1e-6
+#: Fillets may overlap on a leg by this much and are then shrunk to fit: MAVLink carries
+#: waypoints as degE7 integers (1.1 cm of latitude), so two fillets planned to touch
+#: (a lawnmower U-turn of diameter = lane spacing) can overlap by about a centimetre.
+FILLET_FIT_TOLERANCE_M = 0.05
 #: Corners that turn by less than this are collinear: no fillet is inserted.
 COLLINEAR_ANGLE_RAD = 1e-9
 #: Half-width of the local closest-point search when a hint is given without a window.
@@ -290,9 +294,18 @@ def build_path(waypoints_ne_m: Sequence[tuple[float, float]],
                              f"{radii[i]} m can turn through 180 degrees")
         tangent_m[i] = radii[i] * math.tan(0.5 * abs(delta))
 
+    radii = list(radii)
     for j, (length, _) in enumerate(legs):
         need = tangent_m[j] + tangent_m[j + 1]
         if need <= length + DEGENERATE_LENGTH_M:
+            continue
+        if need <= length + FILLET_FIT_TOLERANCE_M:
+            # Fillets that just touch when planned overlap by the waypoints' rounding on the
+            # wire: shrink both to fit the leg exactly (a change of at most the tolerance).
+            scale = length / need
+            for i in (j, j + 1):
+                tangent_m[i] *= scale
+                radii[i] *= scale
             continue
         for i in (j + 1, j):
             if tangent_m[i] > length + DEGENERATE_LENGTH_M:

@@ -252,6 +252,11 @@ def mission_from_items(items: Sequence[MissionItem], origin: GeodeticOrigin,
     return Mission(waypoints, radii, speed)
 
 
+def waypoint_seqs(items: Sequence[MissionItem]) -> list[int]:
+    """Item seq of each waypoint of the path that ``mission_from_items`` builds, in order."""
+    return [it.seq for it in items[1:] if it.command == mavlink2.MAV_CMD_NAV_WAYPOINT]
+
+
 def mission_to_items(mission: Mission, origin: GeodeticOrigin) -> list[MissionItem]:
     """Items for ``mission``: home (= first waypoint) at seq 0, DO_CHANGE_SPEED, waypoints."""
     geo = [origin.to_geodetic(n, e) for n, e in mission.waypoints_ne_m]

@@ -1,0 +1,312 @@
+"""The vehicle's ground link: MAVLink 2 to ground stations, tying the protocol servers to the vehicle.
+
+Each lockstep tick `service` drains the UDP endpoint, hands every message to the server of
+its protocol (mission, parameter, command), sends the replies and whatever the servers' own
+timers say is due, loads an accepted mission into the vehicle, and reports mission progress
+(MISSION_ITEM_REACHED, MISSION_CURRENT) and vehicle events (STATUSTEXT). Telemetry streams
+are tasks of the autopilot's scheduler table (`stream_tasks`), one per message, so their
+rates live in that one table; MAV_CMD_SET_MESSAGE_INTERVAL changes a task's rate.
+
+This class is also the `CommandTarget` of the command server: it turns each command into a
+vehicle action and answers with the MAV_RESULT a ground station expects (DENIED when the
+vehicle cannot do it now, UNSUPPORTED for what it cannot do at all).
+
+Reads: MAVLink frames from the endpoint, the vehicle's state. Writes: MAVLink frames (via the
+endpoint, which also keeps the .tlog), vehicle commands, the mission and the parameters.
+Parameters: the autopilot's SCHED_LOOP_HZ caps stream rates; the origin is the vehicle's
+geodetic origin.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from typing import Any
+
+from autopilot.mavlink import telemetry
+from autopilot.mavlink.command_server import CommandServer
+from autopilot.mavlink.endpoint import MavlinkEndpoint
+from autopilot.mavlink.mission_server import MissionServer
+from autopilot.mavlink.param_server import PARAM_PROTOCOL_CAPABILITIES, ParamServer
+from autopilot.mission.geo import GeodeticOrigin
+from autopilot.mission.path import build_path
+from autopilot.mission.wpl import MissionItem, mission_from_items, waypoint_seqs
+from autopilot.params import ParamStore
+from autopilot.scheduler import US_PER_S, Task
+from autopilot.vehicle import CoopStart, Vehicle
+from messages import lockstep as ls
+from messages.dialect import load
+
+mav = load()
+log = logging.getLogger("autopilot.ground_link")
+
+MS_PER_S = 1000
+#: MESSAGE_INTERVAL / SET_MESSAGE_INTERVAL special values (common.xml)
+INTERVAL_DISABLED_US = -1
+INTERVAL_DEFAULT_US = 0
+#: MAV_CMD_MISSION_START: param1 = param2 = 0 means the whole mission
+WHOLE_MISSION = 0
+
+
+class GroundLink:
+    def __init__(self, vehicle: Vehicle, params: ParamStore, endpoint: MavlinkEndpoint,
+                 origin: GeodeticOrigin) -> None:
+        self.vehicle = vehicle
+        self.params = params
+        self.endpoint = endpoint
+        self.origin = origin
+        sysid = endpoint.system_id
+        compid = endpoint.component_id
+        self.mission = MissionServer(sysid, compid, origin, self._validate_mission)
+        self.param_server = ParamServer(params, sysid, compid)
+        self.param_server.on_change = self._param_changed
+        self.commands = CommandServer(sysid, compid, self)
+        self._mission_generation = self.mission.generation
+        self._requested: list[int] = []
+        self._statustext_id = 0
+        self.t_us = 0
+        self.loop_rate_hz = float(params["SCHED_LOOP_HZ"])
+        # message id -> (scheduler task, default rate Hz)
+        self.streams: dict[int, tuple[Task, float]] = {}
+        self._builders: dict[int, Callable[[], Any]] = {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: lambda: telemetry.heartbeat(self.snapshot()),
+            mav.MAVLINK_MSG_ID_SYS_STATUS: lambda: telemetry.sys_status(self.snapshot()),
+            mav.MAVLINK_MSG_ID_ATTITUDE: lambda: telemetry.attitude(self.snapshot()),
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: lambda: telemetry.local_position_ned(self.snapshot()),
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda: telemetry.global_position_int(self.snapshot(), self.origin),
+            mav.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+            mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda: telemetry.autopilot_version(
+                sysid, PARAM_PROTOCOL_CAPABILITIES),
+            mav.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            mav.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+        }
+
+    # ------------------------------------------------------------ scheduler
+    def stream_tasks(self) -> list[Task]:
+        """One scheduler task per telemetry stream, at its default rate (for the task table)."""
+        tasks = []
+        for name, rate_hz in telemetry.DEFAULT_STREAM_RATES_HZ.items():
+            msg_id = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+            task = Task(f"tlm_{name.lower()}", rate_hz, self._stream_fn(msg_id))
+            self.streams[msg_id] = (task, rate_hz)
+            tasks.append(task)
+        return tasks
+
+    def _stream_fn(self, msg_id: int) -> Callable[[float, float], None]:
+        def run(t_s: float, dt_s: float) -> None:
+            self._send_built(msg_id)
+        return run
+
+    # -------------------------------------------------------------- service
+    def service(self, t_us: int) -> None:
+        """Run once per tick, before the vehicle's tasks: receive, answer, report."""
+        self.t_us = t_us
+        now_s = t_us / US_PER_S
+        for msg in self.endpoint.receive(t_us):
+            kind = msg.get_type()
+            if kind.startswith("MISSION_"):
+                replies = self.mission.handle(msg, now_s)
+            elif kind.startswith("PARAM_"):
+                replies = self.param_server.handle(msg, now_s)
+            elif kind in ("COMMAND_LONG", "COMMAND_INT"):
+                replies = self.commands.handle(msg, now_s)
+            else:
+                continue  # a GCS's HEARTBEAT and the like need no answer
+            self._send_all(replies)
+        self._send_all(self.mission.poll(now_s))
+        self._send_all(self.param_server.poll(now_s))
+        if self.mission.generation != self._mission_generation:
+            self._mission_generation = self.mission.generation
+            self._apply_mission(self.mission.items)
+        self.report()
+
+    def report(self) -> None:
+        """Mission progress and vehicle events since the last call, then requested messages."""
+        v = self.vehicle
+        self.mission.mission_state = self._mission_state()
+        for seq in v.reached_seqs:
+            self._send_all(self.mission.reached(seq))
+        v.reached_seqs.clear()
+        for severity, text in v.events:
+            self.statustext(severity, text)
+        v.events.clear()
+        requested, self._requested = self._requested, []
+        for msg_id in requested:
+            self._send_built(msg_id)
+
+    def statustext(self, severity: int, text: str) -> None:
+        self._statustext_id = telemetry.next_statustext_id(self._statustext_id)
+        self._send_all(telemetry.statustext(severity, text, text_id=self._statustext_id))
+
+    def close(self) -> None:
+        self.endpoint.close()
+
+    # ------------------------------------------------------------- building
+    def snapshot(self) -> telemetry.VehicleSnapshot:
+        v = self.vehicle
+        e = v.estimate
+        esc = list(v.esc.esc.values())
+        armed = v.armed
+        active = v.mission_state == ls.MISSION_ACTIVE and not v.paused
+        escs_lost = bool(getattr(v, "esc_lost", []))
+        return telemetry.VehicleSnapshot(
+            time_boot_ms=self.t_us // (US_PER_S // MS_PER_S),
+            armed=armed,
+            system_status=telemetry.derive_system_status(armed, active, critical=armed and escs_lost),
+            mission_active=active,
+            coop_active=active and v.coop is not None,
+            nav_valid=bool(e is not None and e.valid),
+            north_m=e.north_m if e else 0.0,
+            east_m=e.east_m if e else 0.0,
+            psi_rad=e.psi_rad if e else 0.0,
+            u_m_s=e.u_m_s if e else 0.0,
+            r_rad_s=e.r_rad_s if e else 0.0,
+            course_rad=e.course_rad if e else 0.0,
+            ground_speed_m_s=e.ground_speed_m_s if e else 0.0,
+            mission_seq=self.mission.current_seq,
+            mission_count=len(self.mission.items),
+            mission_state=self._mission_state(),
+            battery_voltage_V=esc[0].voltage_V if esc else None,
+            battery_current_A=sum(s.current_A for s in esc) if esc else None,
+            escs_healthy=not escs_lost,
+            comm_errors=self.endpoint.counters.rx_malformed,
+        )
+
+    def _mission_state(self) -> int:
+        v = self.vehicle
+        if not self.mission.items:
+            return mav.MISSION_STATE_NO_MISSION
+        if v.mission_state == ls.MISSION_COMPLETE:
+            return mav.MISSION_STATE_COMPLETE
+        if v.mission_state == ls.MISSION_ACTIVE:
+            return mav.MISSION_STATE_PAUSED if v.paused else mav.MISSION_STATE_ACTIVE
+        return mav.MISSION_STATE_NOT_STARTED
+
+    def _mission_current(self) -> Any:
+        self.mission.mission_state = self._mission_state()
+        return self.mission.current_message()
+
+    def _system_time(self) -> Any:
+        # No wall clock on the vehicle: time_unix_usec 0 means "unknown" (common.xml).
+        return mav.MAVLink_system_time_message(0, self.t_us // (US_PER_S // MS_PER_S))
+
+    def _home_position(self) -> Any:
+        items = self.mission.items
+        lat_deg, lon_deg = (items[0].x, items[0].y) if items else (self.origin.lat_deg, self.origin.lon_deg)
+        return mav.MAVLink_home_position_message(
+            round(lat_deg * 1e7), round(lon_deg * 1e7), 0, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
+            self.t_us)
+
+    def _send_built(self, msg_id: int) -> None:
+        msg = self._builders[msg_id]()
+        if msg is not None:  # e.g. no position until navigation is valid
+            self.endpoint.send(msg, self.t_us)
+
+    def _send_all(self, msgs: list[Any]) -> None:
+        for m in msgs:
+            self.endpoint.send(m, self.t_us)
+
+    # -------------------------------------------------------------- mission
+    def _validate_mission(self, items: list[MissionItem]) -> str | None:
+        """The vehicle accepts a mission only if it can build the path it describes."""
+        try:
+            m = mission_from_items(items, self.origin, self.params["MIS_SPEED_M_S"])
+            build_path(m.waypoints_ne_m, m.turn_radii_m)
+        except ValueError as exc:
+            return str(exc)
+        return None
+
+    def _apply_mission(self, items: list[MissionItem]) -> None:
+        if not items:
+            self.vehicle.clear_mission()
+            return
+        m = mission_from_items(items, self.origin, self.params["MIS_SPEED_M_S"])
+        self.vehicle.load_mission(m, waypoint_seqs(items))
+
+    def _param_changed(self, name: str, value: float) -> None:
+        self.vehicle.on_param_changed(name)
+
+    # ------------------------------------------------- CommandTarget methods
+    def arm(self, force: bool) -> int:
+        self.vehicle.arm()
+        return mav.MAV_RESULT_ACCEPTED
+
+    def disarm(self, force: bool) -> int:
+        self.vehicle.disarm()
+        return mav.MAV_RESULT_ACCEPTED
+
+    def start_mission(self, first: int, last: int) -> int:
+        if self.vehicle.path is None or not self.vehicle.armed:
+            self.statustext(mav.MAV_SEVERITY_WARNING,
+                            "mission start denied: " + ("no mission" if self.vehicle.path is None else "not armed"))
+            return mav.MAV_RESULT_DENIED
+        if last not in (WHOLE_MISSION, len(self.mission.items) - 1) or not 0 <= first < len(self.mission.items):
+            return mav.MAV_RESULT_DENIED  # partial missions are not supported
+        self.vehicle.start_mission(first)
+        self.mission.set_current(max(first, 1))
+        return mav.MAV_RESULT_ACCEPTED
+
+    def pause(self) -> int:
+        return self._try(self.vehicle.pause)
+
+    def resume(self) -> int:
+        return self._try(self.vehicle.resume)
+
+    def set_mission_current(self, seq: int) -> int:
+        return mav.MAV_RESULT_ACCEPTED if self.mission.set_current(seq) else mav.MAV_RESULT_DENIED
+
+    def coop_start(self, start_time_s: float, formation_speed_per_s: float, comms_mode: int,
+                   periodic_rate_hz: float) -> int:
+        v = self.vehicle
+        if v.path is None or not v.armed:
+            self.statustext(mav.MAV_SEVERITY_WARNING,
+                            "cooperative start denied: " + ("no mission" if v.path is None else "not armed"))
+            return mav.MAV_RESULT_DENIED
+        now_s = self.t_us / US_PER_S
+        start_s = now_s if start_time_s == 0.0 else start_time_s
+        if start_s < now_s:
+            self.statustext(mav.MAV_SEVERITY_WARNING,
+                            f"cooperative start denied: start time {start_s:.2f} s is in the past (now {now_s:.2f} s)")
+            return mav.MAV_RESULT_DENIED
+        v.start_cooperative(CoopStart(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz))
+        self.mission.set_current(1)
+        return mav.MAV_RESULT_ACCEPTED
+
+    def set_message_interval(self, msg_id: int, interval_us: int) -> int:
+        if msg_id not in self.streams:
+            return mav.MAV_RESULT_UNSUPPORTED if msg_id not in self._builders else mav.MAV_RESULT_DENIED
+        task, default_hz = self.streams[msg_id]
+        if interval_us == INTERVAL_DISABLED_US:
+            task.enabled = False
+            return mav.MAV_RESULT_ACCEPTED
+        rate_hz = default_hz if interval_us == INTERVAL_DEFAULT_US else US_PER_S / interval_us
+        if interval_us < INTERVAL_DISABLED_US or not math.isfinite(rate_hz) or rate_hz > self.loop_rate_hz:
+            self.statustext(mav.MAV_SEVERITY_WARNING,
+                            f"message {msg_id}: interval {interval_us} us is faster than the {self.loop_rate_hz:g} Hz loop")
+            return mav.MAV_RESULT_DENIED
+        task.set_rate(rate_hz)
+        task.enabled = True
+        task.next_due_us = self.t_us  # the new rate starts now, not after the old period
+        return mav.MAV_RESULT_ACCEPTED
+
+    def get_message_interval(self, msg_id: int) -> tuple[int, int]:
+        if msg_id not in self.streams:
+            return (mav.MAV_RESULT_ACCEPTED, INTERVAL_DEFAULT_US) if msg_id in self._builders \
+                else (mav.MAV_RESULT_UNSUPPORTED, INTERVAL_DEFAULT_US)
+        task, _ = self.streams[msg_id]
+        return mav.MAV_RESULT_ACCEPTED, (task.period_us if task.enabled else INTERVAL_DISABLED_US)
+
+    def request_message(self, msg_id: int, params: tuple[float, ...]) -> int:
+        if msg_id not in self._builders:
+            return mav.MAV_RESULT_UNSUPPORTED
+        self._requested.append(msg_id)
+        return mav.MAV_RESULT_ACCEPTED
+
+    @staticmethod
+    def _try(action: Callable[[], None]) -> int:
+        try:
+            action()
+        except RuntimeError:
+            return mav.MAV_RESULT_DENIED
+        return mav.MAV_RESULT_ACCEPTED

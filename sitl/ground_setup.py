@@ -1,0 +1,71 @@
+"""The launcher's ground station: puts each vehicle's mission on board over MAVLink and starts the fleet.
+
+It does what an operator does with `python -m gcs_tools.mission` (and uses the same client
+code): for every vehicle, upload its QGC WPL mission and verify it by downloading it back,
+arm it, then send MAV_CMD_MEDUSA_COOP_START with the scenario's common start time to all.
+It runs in a thread of the launcher while the world steps at `setup_speedup`; the vehicles
+answer during their lockstep ticks, so the world must keep running meanwhile.
+
+The start time is a fixed simulated time from the scenario (`coop_start_s`), not "now + a
+margin": the vehicles sit still until then whatever the setup's wall-clock timing was, so
+a run stays the same run for the same seed. If the setup is not done by then, the fleet
+stops with an error saying so.
+
+Reads: the mission files, the vehicles' MAVLink answers. Writes: MAVLink to the vehicles.
+Parameters: the scenario's mavlink_port_base, coop_start_s, setup_timeout_s, signing_key_hex.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+from autopilot.mission.wpl import read_wpl
+from gcs_tools import mavlink_client as gcs
+from messages.dialect import load
+from sitl.scenario import Scenario
+
+mav = load()
+LOOPBACK = "127.0.0.1"
+ARM = 1.0
+
+
+class GroundSetup:
+    def __init__(self, scenario: Scenario, mission_files: dict[int, Path]) -> None:
+        self.scenario = scenario
+        self.mission_files = mission_files
+        self.error: str | None = None
+        self.done = threading.Event()
+        self.log: list[str] = []
+        self._thread = threading.Thread(target=self._run, name="ground-setup", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def join(self) -> None:
+        self._thread.join()
+
+    def _run(self) -> None:
+        sc = self.scenario
+        key = bytes.fromhex(sc.signing_key_hex) if sc.signing_key_hex else None
+        timeout_s = sc.setup_timeout_s
+        conns = {}
+        try:
+            for vid, path in sorted(self.mission_files.items()):
+                conn = gcs.vehicle_connection(vid, LOOPBACK, sc.mavlink_port_base, signing_key=key)
+                conns[vid] = conn
+                items = read_wpl(path)
+                gcs.upload_mission(conn, vid, items, timeout_s)
+                gcs.verify_mission(conn, vid, items, timeout_s)
+                result = gcs.send_command(conn, vid, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], timeout_s)
+                if result != mav.MAV_RESULT_ACCEPTED:
+                    raise gcs.GcsError(f"vehicle {vid} refused to arm: {gcs.enum_name('MAV_RESULT', result)}")
+                self.log.append(f"vehicle {vid}: mission of {len(items)} items uploaded and verified, armed")
+            gcs.coop_start(conns, sc.coop_start_s, timeout_s=timeout_s)
+            self.log.append(f"cooperative start at t={sc.coop_start_s:g} s accepted by vehicles {sorted(conns)}")
+        except (gcs.GcsError, OSError, ValueError) as exc:
+            self.error = str(exc)
+        finally:
+            for conn in conns.values():
+                conn.close()
+            self.done.set()
