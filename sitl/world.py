@@ -148,6 +148,8 @@ class World:
         self._outstanding: dict[int, tuple[AutopilotEndpoint, int]] = {}
         self._deferred_rows: list[TruthSnapshot] = []
         self.on_progress: Callable[[World], None] | None = None
+        #: set from another thread (e.g. a test or a UI) to end the run at the next step
+        self.stop_requested = False
         self.ticks_sent = 0
 
     # ------------------------------------------------------------------ setup
@@ -170,7 +172,7 @@ class World:
         end_us = round(duration_s * US_PER_S)
         progress_period_us = 10 * US_PER_S
         next_progress_us = progress_period_us
-        while self.t_us < end_us:
+        while self.t_us < end_us and not self.stop_requested:
             self.step()
             if self.scenario.stop_when_complete and not self.scenario.no_mission and self.all_missions_complete():
                 break
@@ -181,9 +183,9 @@ class World:
 
     def finish(self) -> None:
         """Collect every tick still outstanding and write the last log row."""
-        for ap, tick_t_us in list(self._outstanding.values()):
+        for index in list(self._outstanding):
+            ap, tick_t_us = self._outstanding.pop(index)
             self._collect(ap, tick_t_us)
-        self._outstanding.clear()
         self._flush_deferred_rows()
         self._write_log(force=True)
 
@@ -259,13 +261,14 @@ class World:
         """The autopilot's DONE for its tick at tick_t_us, then its CAN frames of that tick."""
         i = ap.vehicle_index
         vb = self.vbus[i]
+        assert i not in self._outstanding, "a tick is collected once, after leaving _outstanding"
         self._await_done(ap, tick_t_us)
         self._service_bus(i, vb, ap, tick_t_us)
         # Frames the world sent while the tick was outstanding come after the tick's own
         # in the log, which is their order in simulated time.
-        for f in vb.log_backlog:
+        backlog, vb.log_backlog = vb.log_backlog, []
+        for f in backlog:
             self._log_frame(i, vb, f)
-        vb.log_backlog.clear()
         vb.next_poll_us = tick_t_us + UNSYNCED_BUS_POLL_PERIOD_US
 
     def _log_frame(self, i: int, vb: VehicleBus, f: can.Message) -> None:

@@ -29,3 +29,55 @@ def scenario(**overrides):
 def read_csv(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+class BackgroundFleet:
+    """A fleet running in a thread while a test talks to it as a ground station.
+
+    The world is paced at ``speedup`` so that wall-clock ground tools keep up; the test
+    ends the run with ``stop()`` (or leaving the ``with`` block), which leaves nothing
+    running. ``report`` holds the run's report afterwards.
+    """
+
+    def __init__(self, sc, out_dir: Path) -> None:
+        from sitl.fleet import Fleet
+
+        self.fleet = Fleet(sc, out_dir, quiet=True)
+        self.scenario = sc
+        self.out_dir = out_dir
+        self.report: dict | None = None
+        self.error: BaseException | None = None
+        self._thread = None
+
+    def __enter__(self) -> "BackgroundFleet":
+        import threading
+
+        self.fleet.start()
+        self._thread = threading.Thread(target=self._run, name="fleet", daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        try:
+            self.fleet.run()
+        except BaseException as exc:  # reported by stop()
+            self.error = exc
+
+    def stop(self) -> dict:
+        if self._thread is not None:
+            self.fleet.world.stop_requested = True
+            self._thread.join()
+            self._thread = None
+            try:
+                self.report = self.fleet.report()
+            finally:
+                self.fleet.close()
+        if self.error is not None:
+            raise self.error
+        return self.report
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def port(self, vehicle_id: int) -> int:
+        return self.scenario.mavlink_port_base + vehicle_id
