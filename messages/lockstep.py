@@ -26,7 +26,7 @@ import socket
 import struct
 from dataclasses import dataclass
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 
 FRAME_HELLO = 1
 FRAME_TICK = 2
@@ -45,6 +45,15 @@ _DONE = struct.Struct("<BII")
 # belief: north_m, east_m, psi_rad, u_m_s, s_m, path_length_m, cross_track_m, mission_state
 _BELIEF = struct.Struct("<dddddddB")
 _BYE = struct.Struct("<B")
+# Acoustic modem, carried like a serial port between the vehicle and its modem:
+# TICK: count of received frames, each (reception time us, length) + bytes, then the modem status
+_COUNT = struct.Struct("<H")
+_MODEM_RX = struct.Struct("<QH")
+# modem status: queue length (frames), frames transmitted, frames the modem refused or dropped
+_MODEM_STATUS = struct.Struct("<HII")
+# DONE: count of frames to transmit, each length + bytes
+_MODEM_TX = struct.Struct("<H")
+MAX_MODEM_FRAME_BYTES = 0xFFFF
 
 MAX_FRAME_BYTES = 1 << 20
 
@@ -85,12 +94,29 @@ class SensorSample:
 
 
 @dataclass(frozen=True)
+class ModemRx:
+    """Bytes the acoustic modem received, stamped with the end of their reception."""
+
+    rx_t_us: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class ModemStatus:
+    queue_len: int = 0
+    sent: int = 0
+    dropped: int = 0
+
+
+@dataclass(frozen=True)
 class Tick:
     seq: int
     t_us: int
     world_can_sender_id: int
     world_can_tx_count: int
     readings: tuple[SensorSample, ...]
+    modem_rx: tuple[ModemRx, ...] = ()
+    modem_status: ModemStatus = ModemStatus()
 
 
 @dataclass(frozen=True)
@@ -110,6 +136,7 @@ class Done:
     seq: int
     can_tx_count: int
     belief: Belief
+    modem_tx: tuple[bytes, ...] = ()  # frames handed to the acoustic modem this tick
 
 
 def encode_hello(h: Hello) -> bytes:
@@ -119,7 +146,19 @@ def encode_hello(h: Hello) -> bytes:
 def encode_tick(t: Tick) -> bytes:
     parts = [_TICK.pack(FRAME_TICK, t.seq, t.t_us, t.world_can_sender_id, t.world_can_tx_count, len(t.readings))]
     parts.extend(_READING.pack(r.kind, r.t_us, r.value0, r.value1) for r in t.readings)
+    parts.append(_COUNT.pack(len(t.modem_rx)))
+    for rx in t.modem_rx:
+        parts.append(_MODEM_RX.pack(rx.rx_t_us, _checked_len(rx.data)))
+        parts.append(rx.data)
+    st = t.modem_status
+    parts.append(_MODEM_STATUS.pack(st.queue_len, st.sent, st.dropped))
     return _frame(b"".join(parts))
+
+
+def _checked_len(data: bytes) -> int:
+    if len(data) > MAX_MODEM_FRAME_BYTES:
+        raise ValueError(f"modem frame of {len(data)} bytes exceeds {MAX_MODEM_FRAME_BYTES}")
+    return len(data)
 
 
 def encode_done(d: Done) -> bytes:
@@ -127,6 +166,8 @@ def encode_done(d: Done) -> bytes:
     return _frame(
         _DONE.pack(FRAME_DONE, d.seq, d.can_tx_count)
         + _BELIEF.pack(b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.path_length_m, b.cross_track_m, b.mission_state)
+        + _COUNT.pack(len(d.modem_tx))
+        + b"".join(_MODEM_TX.pack(_checked_len(f)) + f for f in d.modem_tx)
     )
 
 
@@ -142,18 +183,40 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
     try:
         if kind == FRAME_TICK:
             _, seq, t_us, sid, count, n = _TICK.unpack_from(payload, 0)
-            expected = _TICK.size + n * _READING.size
-            if len(payload) != expected:
-                raise ProtocolError(f"TICK length {len(payload)} != {expected}")
-            readings = tuple(
-                SensorSample(*_READING.unpack_from(payload, _TICK.size + i * _READING.size)) for i in range(n)
-            )
-            return Tick(seq, t_us, sid, count, readings)
+            pos = _TICK.size
+            readings = []
+            for _i in range(n):
+                readings.append(SensorSample(*_READING.unpack_from(payload, pos)))
+                pos += _READING.size
+            (n_rx,) = _COUNT.unpack_from(payload, pos)
+            pos += _COUNT.size
+            rx = []
+            for _i in range(n_rx):
+                rx_t_us, size = _MODEM_RX.unpack_from(payload, pos)
+                pos += _MODEM_RX.size
+                rx.append(ModemRx(rx_t_us, _take(payload, pos, size)))
+                pos += size
+            status = ModemStatus(*_MODEM_STATUS.unpack_from(payload, pos))
+            pos += _MODEM_STATUS.size
+            if pos != len(payload):
+                raise ProtocolError(f"TICK length {len(payload)} != {pos}")
+            return Tick(seq, t_us, sid, count, tuple(readings), tuple(rx), status)
         if kind == FRAME_DONE:
-            if len(payload) != _DONE.size + _BELIEF.size:
-                raise ProtocolError(f"DONE length {len(payload)}")
             _, seq, count = _DONE.unpack_from(payload, 0)
-            return Done(seq, count, Belief(*_BELIEF.unpack_from(payload, _DONE.size)))
+            pos = _DONE.size
+            belief = Belief(*_BELIEF.unpack_from(payload, pos))
+            pos += _BELIEF.size
+            (n_tx,) = _COUNT.unpack_from(payload, pos)
+            pos += _COUNT.size
+            tx = []
+            for _i in range(n_tx):
+                (size,) = _MODEM_TX.unpack_from(payload, pos)
+                pos += _MODEM_TX.size
+                tx.append(_take(payload, pos, size))
+                pos += size
+            if pos != len(payload):
+                raise ProtocolError(f"DONE length {len(payload)} != {pos}")
+            return Done(seq, count, belief, tuple(tx))
         if kind == FRAME_HELLO:
             if len(payload) != _HELLO.size:
                 raise ProtocolError(f"HELLO length {len(payload)}")
@@ -166,6 +229,12 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
     except struct.error as exc:
         raise ProtocolError(f"truncated lockstep frame type {kind}: {exc}") from exc
     raise ProtocolError(f"unknown lockstep frame type {kind}")
+
+
+def _take(payload: bytes, pos: int, size: int) -> bytes:
+    if pos + size > len(payload):
+        raise ProtocolError(f"modem frame of {size} bytes runs past the end of the lockstep frame")
+    return bytes(payload[pos:pos + size])
 
 
 def _frame(payload: bytes) -> bytes:

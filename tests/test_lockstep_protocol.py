@@ -22,6 +22,24 @@ def test_done_roundtrip():
     assert roundtrip(ls.encode_done(d)) == d
 
 
+def test_tick_and_done_carry_acoustic_modem_frames():
+    t = ls.Tick(8, 2_000_000, 99, 12, (ls.SensorSample(ls.SENSOR_YAW_RATE, 1_990_000, 0.01),),
+                (ls.ModemRx(1_950_000, b"\xfd\x08frame one"), ls.ModemRx(1_960_000, b"")),
+                ls.ModemStatus(queue_len=2, sent=10, dropped=1))
+    assert roundtrip(ls.encode_tick(t)) == t
+    d = ls.Done(4, 41, ls.Belief(), (b"\xfd\x08abc", b"second"))
+    assert roundtrip(ls.encode_done(d)) == d
+
+
+@pytest.mark.parametrize("payload", [
+    ls.encode_done(ls.Done(1, 1, ls.Belief(), (b"abcdef",)))[4:-1],           # frame cut short
+    ls.encode_tick(ls.Tick(1, 2, 3, 4, (), (ls.ModemRx(5, b"xyz"),)))[4:-11],  # status missing
+])
+def test_truncated_modem_frames_raise_protocol_error(payload):
+    with pytest.raises(ls.ProtocolError):
+        ls.decode(payload)
+
+
 def test_hello_and_bye():
     h = ls.Hello(5, 1234, 50_000)
     assert roundtrip(ls.encode_hello(h)) == h

@@ -35,8 +35,8 @@ class LockstepClient:
             raise ls.ProtocolError(f"expected TICK, got {frame!r}")
         return frame
 
-    def done(self, seq: int, can_tx_count: int, belief: ls.Belief) -> None:
-        self.link.send(ls.encode_done(ls.Done(seq, can_tx_count, belief)))
+    def done(self, seq: int, can_tx_count: int, belief: ls.Belief, modem_tx: tuple[bytes, ...] = ()) -> None:
+        self.link.send(ls.encode_done(ls.Done(seq, can_tx_count, belief, modem_tx)))
 
     def close(self) -> None:
         self.link.close()
