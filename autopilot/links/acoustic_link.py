@@ -1,0 +1,100 @@
+"""The vehicle's acoustic modem driver: coordination state out and in as MAVLink 2 frames.
+
+The modem is a byte pipe with a small frame limit: the vehicle hands it whole MAVLink 2
+frames and gets whole frames back, each stamped with its reception time, as a real modem
+(EvoLogics S2C "instant messages", the WHOI Micro-Modem) delivers them. Each modem frame is
+parsed on its own with the project's dialect; anything that is not exactly one valid
+MEDUSA_COORD_STATE frame from another vehicle (bad CRC, an id from a foreign dialect, a
+length that does not match, trailing bytes, a non-finite gamma, our own echo) is dropped and
+counted by reason, never acted on.
+
+Reads: modem receptions (messages.lockstep.ModemRx). Writes: frames for the modem (`take_outbox`).
+Parameters: the system id (the MAVLink header carries the sender, so the message does not).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from messages import lockstep as ls
+from messages.dialect import load
+
+mav = load()
+
+US_PER_S = 1_000_000
+US_PER_MS = 1000
+#: The issue's budget for one coordination frame on the acoustic link.
+COORD_FRAME_MAX_BYTES = 21
+UINT32_MODULUS = 1 << 32
+
+
+@dataclass(frozen=True)
+class CoordSample:
+    sender_id: int
+    gamma: float
+    sampled_s: float   # when the sender sampled gamma (its clock; in SITL the shared clock)
+    received_s: float  # when our modem finished receiving the frame
+
+
+class AcousticLink:
+    def __init__(self, system_id: int) -> None:
+        self.system_id = system_id
+        self._packer = mav.MAVLink(None, srcSystem=system_id, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+        self._outbox: list[bytes] = []
+        self.tx_frames = 0
+        self.rx_frames = 0
+        self.rx_rejected: Counter[str] = Counter()
+        self.modem_status = ls.ModemStatus()
+
+    # ------------------------------------------------------------------ send
+    def send_coord_state(self, gamma: float, t_us: int) -> bytes:
+        """Queue one MEDUSA_COORD_STATE for the modem; returns the frame."""
+        time_boot_ms = (t_us // US_PER_MS) % UINT32_MODULUS
+        frame = bytes(mav.MAVLink_medusa_coord_state_message(time_boot_ms, gamma).pack(self._packer))
+        if len(frame) > COORD_FRAME_MAX_BYTES:  # the dialect defines it; this guards the budget
+            raise AssertionError(f"MEDUSA_COORD_STATE frame is {len(frame)} bytes")
+        self._outbox.append(frame)
+        self.tx_frames += 1
+        return frame
+
+    def take_outbox(self) -> tuple[bytes, ...]:
+        out, self._outbox = tuple(self._outbox), []
+        return out
+
+    # --------------------------------------------------------------- receive
+    def receive(self, rx: ls.ModemRx) -> CoordSample | None:
+        """The coordination sample in one modem reception, or None (rejected and counted)."""
+        reason, msg = self._parse(rx.data)
+        if reason is not None:
+            self.rx_rejected[reason] += 1
+            return None
+        self.rx_frames += 1
+        return CoordSample(msg.get_srcSystem(), float(msg.gamma), msg.time_boot_ms / 1000.0, rx.rx_t_us / US_PER_S)
+
+    def _parse(self, data: bytes) -> tuple[str | None, object]:
+        if not data or data[0] != mav.PROTOCOL_MARKER_V2:
+            return "not_mavlink2", None
+        parser = mav.MAVLink(None)
+        parser.robust_parsing = True
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except mav.MAVError:
+            return "malformed", None
+        if parser.buf_len() != 0:
+            return "wrong_length", None  # the length field promises more bytes than arrived
+        if len(msgs) != 1:
+            return ("wrong_length" if msgs else "malformed"), None
+        msg = msgs[0]
+        if isinstance(msg, mav.MAVLink_unknown):
+            return "foreign_dialect", None  # an id this dialect does not define (CRC unverifiable)
+        if isinstance(msg, mav.MAVLink_bad_data):
+            return "bad_crc", None
+        if msg.get_msgId() != mav.MAVLINK_MSG_ID_MEDUSA_COORD_STATE:
+            return "other_message", None
+        if msg.get_srcSystem() == self.system_id:
+            return "own_frame", None
+        if not math.isfinite(msg.gamma):
+            return "bad_value", None
+        return None, msg
