@@ -1,0 +1,231 @@
+"""When a vehicle broadcasts its coordination state: triggering functions, paper eqs. 14-15.
+
+Reads: the time ``t_s`` (simulated) and a :class:`TriggerState` (own estimation error e_i,
+own estimate gammahat_i, the neighbour estimates gammahat_ij and the time of the last
+broadcast), both passed in.
+Writes: ``value(t_s, state)``, the triggering function h (for logging), and
+``should_send(t_s, state)``, True when the vehicle should broadcast.  Called at the ETC check
+rate.  Triggers are frozen dataclasses and keep no state: the caller records its broadcasts
+in ``TriggerState.last_sent_s``.
+Parameters: every trigger has ``start_time_s`` (the cooperative start, simulated s) and
+``min_inter_event_s`` (for example the acoustic modem's airtime, so that the network is not
+flooded and no Zeno behaviour can occur); the rest are per trigger, below.
+
+Common rule (the paper's "vehicle i sends whenever h >= 0"): ``should_send`` is True exactly
+when t_s >= start_time_s, at least min_inter_event_s has passed since the last broadcast
+(and never twice at one instant), and h >= 0.  Before the vehicle's first broadcast e_i is
++inf, so the event-triggered modes fire at the first check after the start.
+
+* :class:`ContinuousTrigger` (ideal baseline): h = 0, a broadcast at every check.
+* :class:`PeriodicTrigger` (rate_hz): h = t - next slot, slots at start + k / rate_hz; a check
+  that passes a slot not yet served sends once (late checks do not send a burst).
+* :class:`TimeTrigger` (eq. 14): h = |e_i| - eta(t), eta(t) = c1 + c2 exp(-alpha (t - start)).
+  Defaults are Hung et al. 2020's eta = 0.1 exp(-0.2 t) + 5e-3 (facts.md).  c1 > 0 is
+  required: a threshold decaying to zero ends in continuous sending.
+* :class:`StateTrigger` (eq. 15): h = e_i^2 - (theta_i sigma / sigma_i sum_j a_ij
+  (gammahat_i - gammahat_ij)^2 + eps0), the sum over the neighbours heard from (a_ij = 1 for
+  them, 0 for the others).  The paper leaves sigma, sigma_i and theta_i to Hung et al. 2019;
+  our defaults follow the decentralised consensus rule of Dimarogonas, Frazzoli and Johansson
+  (2012), |e_i|^2 <= s_i a (1 - a |N_i|) / |N_i| sum_j (xhat_i - xhat_j)^2 with 0 < a < 1/|N_i|
+  and s_i in (0, 1): its largest threshold, at a = 1/(2 |N_i|), is s_i / (4 |N_i|).  Hence
+  sigma = 1/4, sigma_i = |N_i| (the number of neighbours, set by :func:`trigger_for_mode`) and
+  theta_i = s_i = 0.5.  eps0 > 0 (gamma^2) is the floor that keeps events apart near
+  consensus: sqrt(eps0) = 1e-3 is 0.5 m of along-path error on a 500 m path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from messages.dialect import load
+
+mav = load()
+
+#: A check this close before a periodic slot (as a fraction of the period) counts as on the
+#: slot: slot times and tick times are sums of floats and may differ by rounding.
+PERIODIC_SLOT_TOLERANCE_FRACTION = 1e-6
+#: Times closer than this count as equal in the inter-event guard, so that a check grid that
+#: divides min_inter_event_s is not pushed a tick late by float rounding.
+TIME_TOLERANCE_S = 1e-9
+#: Hung et al. 2020 (MPC-CPF) threshold eta = 0.1 exp(-0.2 t) + 5e-3.
+DEFAULT_ETA_FLOOR = 5e-3
+DEFAULT_ETA_DECAYING = 0.1
+DEFAULT_ETA_ALPHA_PER_S = 0.2
+#: State-dependent trigger defaults (see the module docstring for where they come from).
+DEFAULT_THETA_I = 0.5
+DEFAULT_SIGMA = 0.25
+DEFAULT_SIGMA_I = 1.0
+DEFAULT_EPS0 = 1e-6
+
+
+def _check(owner: str, name: str, value: object, *, low: float = 0.0, low_open: bool = False,
+           high: float = math.inf, high_open: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value > low if low_open else value >= low) and (value < high if high_open else value <= high)
+    if not ok:
+        lo, hi = ("(" if low_open else "[") + f"{low:g}", f"{high:g}" + (")" if high_open else "]")
+        raise ValueError(f"{owner}.{name} must be a finite number in {lo}, {hi}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class TriggerState:
+    """What a trigger looks at, built by the vehicle's coordinator at each check.
+
+    own_error: e_i = gammahat_i - gamma_i (+inf before the first broadcast).
+    own_estimate: gammahat_i(t), None before the first broadcast.
+    neighbour_estimates: gammahat_ij(t) for the neighbours heard from.
+    last_sent_s: time of the last broadcast, None if none yet.
+    """
+
+    own_error: float = math.inf
+    own_estimate: float | None = None
+    neighbour_estimates: tuple[float, ...] = ()
+    last_sent_s: float | None = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class Trigger:
+    """Common interface: ``value`` (h) and ``should_send`` (h >= 0 and the guards)."""
+
+    start_time_s: float = 0.0
+    min_inter_event_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        _check(owner, "start_time_s", self.start_time_s)
+        _check(owner, "min_inter_event_s", self.min_inter_event_s)
+
+    def value(self, t_s: float, state: TriggerState) -> float:
+        """The triggering function h(t); the vehicle sends when h >= 0."""
+        raise NotImplementedError
+
+    def should_send(self, t_s: float, state: TriggerState) -> bool:
+        if not t_s >= self.start_time_s:
+            return False
+        last = state.last_sent_s
+        if last is not None and (t_s <= last or t_s - last < self.min_inter_event_s - TIME_TOLERANCE_S):
+            return False
+        return self.value(t_s, state) >= 0.0  # False for a nan h: never send on garbage
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContinuousTrigger(Trigger):
+    """Ideal network baseline: send at every check (every control step)."""
+
+    def value(self, t_s: float, state: TriggerState) -> float:
+        return 0.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class PeriodicTrigger(Trigger):
+    """Send once per period 1/rate_hz, on slots start_time_s + k / rate_hz."""
+
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _check(type(self).__name__, "rate_hz", self.rate_hz, low_open=True)
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def next_slot_s(self, last_sent_s: float | None) -> float:
+        """The first slot after the one the last broadcast served (the start if none)."""
+        if last_sent_s is None or last_sent_s < self.start_time_s:
+            return self.start_time_s
+        served = math.floor((last_sent_s - self.start_time_s) / self.period_s
+                            + PERIODIC_SLOT_TOLERANCE_FRACTION)
+        return self.start_time_s + (served + 1) * self.period_s
+
+    def value(self, t_s: float, state: TriggerState) -> float:
+        # h is the time past the due slot (>= 0: due), shifted by the rounding tolerance.
+        return t_s - self.next_slot_s(state.last_sent_s) + PERIODIC_SLOT_TOLERANCE_FRACTION * self.period_s
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimeTrigger(Trigger):
+    """Eq. 14: h = |e_i| - eta(t), eta(t) = c1 + c2 exp(-alpha (t - start)); c1, c2 in gamma."""
+
+    c1: float = DEFAULT_ETA_FLOOR
+    c2: float = DEFAULT_ETA_DECAYING
+    alpha_per_s: float = DEFAULT_ETA_ALPHA_PER_S
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        owner = type(self).__name__
+        _check(owner, "c1", self.c1, low_open=True)
+        _check(owner, "c2", self.c2)
+        _check(owner, "alpha_per_s", self.alpha_per_s)
+
+    def eta(self, t_s: float) -> float:
+        """The threshold at t_s (t measured from the cooperative start)."""
+        return self.c1 + self.c2 * math.exp(-self.alpha_per_s * (t_s - self.start_time_s))
+
+    def value(self, t_s: float, state: TriggerState) -> float:
+        if t_s < self.start_time_s:
+            return -math.inf  # not armed before the start (and eta would grow without bound)
+        return abs(state.own_error) - self.eta(t_s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StateTrigger(Trigger):
+    """Eq. 15: h = e_i^2 - (theta_i sigma / sigma_i sum_j (gammahat_i - gammahat_ij)^2 + eps0)."""
+
+    theta_i: float = DEFAULT_THETA_I
+    sigma: float = DEFAULT_SIGMA
+    sigma_i: float = DEFAULT_SIGMA_I
+    eps0: float = DEFAULT_EPS0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        owner = type(self).__name__
+        _check(owner, "theta_i", self.theta_i, low_open=True, high=1.0, high_open=True)
+        _check(owner, "sigma", self.sigma, low_open=True)
+        _check(owner, "sigma_i", self.sigma_i, low_open=True)
+        _check(owner, "eps0", self.eps0, low_open=True)
+
+    def threshold(self, state: TriggerState) -> float:
+        """theta_i sigma / sigma_i sum_j (gammahat_i - gammahat_ij)^2 + eps0 (gamma^2)."""
+        if state.own_estimate is None:
+            return self.eps0  # never sent: gammahat_i does not exist yet (and e_i = inf)
+        spread = sum((state.own_estimate - g) ** 2 for g in state.neighbour_estimates)
+        return self.theta_i * self.sigma / self.sigma_i * spread + self.eps0
+
+    def value(self, t_s: float, state: TriggerState) -> float:
+        return state.own_error ** 2 - self.threshold(state)
+
+
+def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float = 0.0,
+                     n_neighbours: int = 1, min_inter_event_s: float = 0.0,
+                     time_template: TimeTrigger | None = None,
+                     state_template: StateTrigger | None = None) -> Trigger:
+    """The trigger of a MEDUSA_COMMS_MODE (param3 of MAV_CMD_MEDUSA_COOP_START).
+
+    The templates give the time- and state-dependent parameters (defaults if None); the
+    start time and minimum inter-event time are set here, and the state trigger's sigma_i
+    is set to the number of neighbours (1 for a vehicle without neighbours, whose sum is
+    empty anyway).  ValueError for an unknown mode or a bad parameter (e.g. rate 0 Hz).
+    """
+    common = {"start_time_s": start_time_s, "min_inter_event_s": min_inter_event_s}
+    if mode == mav.MEDUSA_COMMS_MODE_CONTINUOUS:
+        return ContinuousTrigger(**common)
+    if mode == mav.MEDUSA_COMMS_MODE_PERIODIC:
+        return PeriodicTrigger(rate_hz=periodic_rate_hz, **common)
+    if mode == mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED:
+        return dataclasses.replace(time_template or TimeTrigger(), **common)
+    if mode == mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED:
+        if isinstance(n_neighbours, bool) or not isinstance(n_neighbours, int) or n_neighbours < 0:
+            raise ValueError(f"n_neighbours must be an integer >= 0, got {n_neighbours!r}")
+        return dataclasses.replace(state_template or StateTrigger(), sigma_i=float(max(n_neighbours, 1)),
+                                   **common)
+    raise ValueError(f"unknown MEDUSA_COMMS_MODE {mode!r}")
+
+
+__all__ = [
+    "PERIODIC_SLOT_TOLERANCE_FRACTION", "TIME_TOLERANCE_S", "TriggerState", "Trigger", "ContinuousTrigger",
+    "PeriodicTrigger", "TimeTrigger", "StateTrigger", "trigger_for_mode",
+]
