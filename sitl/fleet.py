@@ -170,7 +170,7 @@ class Fleet:
         self.paths = plan_missions(sc, self.out_dir)
         self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True) for vid in range(1, sc.vehicles + 1)]
         self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
-                              [f"can{vid}" for vid in range(1, sc.vehicles + 1)])
+                              [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m)
         self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log)
         self.server = socket.create_server((LOOPBACK, 0))
         port = self.server.getsockname()[1]
@@ -305,6 +305,8 @@ class Fleet:
             "speedup": "max" if self.scenario.speedup is None else self.scenario.speedup,
             "peak_rss_mb": self.peak_rss_mb,
             "cpu_time_s": self.cpu_time_s,
+            "comms": self.scenario.comms,
+            "fleet": self.run_log.coordination.summary(),
             "vehicles": vehicles,
         }
 
@@ -366,6 +368,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=FsPath, help="run folder to write (default runs/<date-time>)")
     ap.add_argument("--no-mission", action="store_true", help="start vehicles idle, waiting for a ground station")
     ap.add_argument("--can-port-base", type=int, help="vehicle i's CAN bus is UDP port base + i")
+    ap.add_argument("--comms", help="coordination broadcasts: continuous, periodic:HZ, time or state")
     ap.add_argument("--quiet", action="store_true")
     return ap.parse_args(argv)
 
@@ -374,7 +377,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
-                         can_port_base=args.can_port_base, no_mission=True if args.no_mission else None)
+                         can_port_base=args.can_port_base, no_mission=True if args.no_mission else None,
+                         comms=args.comms)
         scenario = load_scenario(args.scenario, **overrides)
         if args.speedup is not None:
             scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()

@@ -22,6 +22,7 @@ import can
 
 from autopilot.mission.path import Path
 from messages import lockstep as ls
+from sitl.coordination_metrics import CoordinationMetrics
 from sitl.dynamics import medusa
 
 CSV_COLUMNS = (
@@ -29,8 +30,9 @@ CSV_COLUMNS = (
     "current_north_m_s", "current_east_m_s",
     "thrust_port_N", "thrust_stbd_N", "rpm_port", "rpm_stbd", "esc_cmd_port_pct", "esc_cmd_stbd_pct",
     "est_north_m", "est_east_m", "est_psi_rad", "est_u_m_s", "est_s_m", "est_cross_track_m", "mission_state",
-    "cross_track_m", "on_straight", "autopilot_alive",
+    "cross_track_m", "on_straight", "autopilot_alive", "gamma_true",
 )
+FLEET_CSV_COLUMNS = ("t_s", "coordination_error_m")
 # Cross-track statistics start this long after the vehicle's mission started, once it has
 # settled onto its path.
 CROSS_TRACK_SETTLE_S = 30.0
@@ -80,7 +82,8 @@ def _f(x: float, digits: int = 4) -> str:
 
 
 class RunLog:
-    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[Path | None], can_channel_labels: list[str]) -> None:
+    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[Path | None], can_channel_labels: list[str],
+                 coord_converged_m: float = 1.0) -> None:
         out_dir.mkdir(parents=True, exist_ok=True)
         self.out_dir = out_dir
         self.vehicle_ids = vehicle_ids
@@ -96,6 +99,12 @@ class RunLog:
         ]
         self.can_frames = [0] * len(vehicle_ids)
         self._last_t_us: int | None = None
+        self.coordination = CoordinationMetrics(coord_converged_m)
+        lengths = [p.length_m for p in paths if p is not None]
+        self._mean_length_m = sum(lengths) / len(lengths) if lengths else 0.0
+        self._fleet_file = open(out_dir / "fleet.csv", "w", newline="")
+        self._fleet_csv = csv.writer(self._fleet_file, lineterminator="\n")
+        self._fleet_csv.writerow(FLEET_CSV_COLUMNS)
 
     def can_frame(self, i: int, msg: can.Message) -> None:
         msg.channel = self._can_labels[i]
@@ -109,6 +118,8 @@ class RunLog:
         self._last_t_us = snap.t_us
         t_s = snap.t_us / 1e6
         cur = snap.current_ne_m_s
+        gammas: list[float] = []
+        all_running = True
         for i, w in enumerate(self._csv):
             x = snap.state[i]
             thrust, rpm, cmd = snap.thrust_N[i], snap.rpm[i], snap.commanded_percent[i]
@@ -123,6 +134,9 @@ class RunLog:
             if (cross_m is not None and straight and running
                     and t_s - track.mission_started_s >= CROSS_TRACK_SETTLE_S):
                 track.stats.add(cross_m)
+            gamma = self._gamma(track)
+            gammas.append(gamma)
+            all_running = all_running and running
             w.writerow((
                 _f(t_s, 2), _f(x[0]), _f(x[1]), _f(x[2]), _f(x[3]), _f(x[4]), _f(x[5]),
                 _f(cur[0]), _f(cur[1]),
@@ -132,7 +146,17 @@ class RunLog:
                 _f(b.u_m_s) if b else "", _f(b.s_m, 3) if b else "", _f(b.cross_track_m) if b else "",
                 b.mission_state if b else "",
                 _f(cross_m) if cross_m is not None else "", int(straight), alive,
+                _f(gamma, 6),
             ))
+        error_m = self.coordination.add(t_s, gammas, self._mean_length_m) if all_running and gammas else None
+        self._fleet_csv.writerow((_f(t_s, 2), _f(error_m) if error_m is not None else ""))
+
+    @staticmethod
+    def _gamma(track: VehicleTrack) -> float:
+        """True progress s / L along the vehicle's own path (0 before it, 1 past its end)."""
+        if track.path is None or track.s_hint_m is None:
+            return 0.0
+        return min(1.0, max(0.0, track.s_hint_m / track.path.length_m))
 
     @staticmethod
     def _cross_track(track: VehicleTrack, north_m: float, east_m: float) -> tuple[float | None, bool]:
@@ -149,6 +173,7 @@ class RunLog:
         return track.path.cross_track_m(north_m, east_m, s_hint=s), track.path.is_straight(s)
 
     def close(self) -> None:
+        self._fleet_file.close()
         for f in self._csv_files:
             f.close()
         for w in self._can_writers:

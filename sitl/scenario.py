@@ -78,6 +78,11 @@ class Scenario:
     mavlink_port_base: int = 14600   # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
     gcs_port: int = 14550            # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
     signing_key_hex: str = ""        # 64 hex digits: every vehicle signs and requires signed writes
+    # Cooperative path following: how vehicles decide to broadcast gamma over the acoustic
+    # link: "continuous" (ideal exchange, every control step, no channel), "periodic:HZ",
+    # "time" (eq. 14) or "state" (eq. 15).
+    comms: str = "state"
+    coord_converged_m: float = 1.0   # coordination error at or below which the fleet counts as converged
     lawnmower: LawnmowerSpec = LawnmowerSpec()
     current: CurrentSpec = CurrentSpec()
     sensors: NavSensorParams = NavSensorParams()
@@ -110,6 +115,9 @@ class Scenario:
             raise ValueError("log_rate_hz must be positive and at most physics_rate_hz")
         if not 1024 <= self.can_port_base <= 65535 - self.vehicles:
             raise ValueError("can_port_base out of range")
+        parse_comms(self.comms)
+        if not (self.coord_converged_m > 0 and math.isfinite(self.coord_converged_m)):
+            raise ValueError("coord_converged_m must be a positive distance")
         if self.mission_upload not in ("mavlink", "file"):
             raise ValueError(f"mission_upload must be 'mavlink' or 'file', got {self.mission_upload!r}")
         if not (self.coop_start_s >= 0 and math.isfinite(self.coop_start_s)):
@@ -144,6 +152,27 @@ def _build(cls, table: dict[str, Any], where: str):
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
     return cls(**table)
+
+
+COMMS_MODES = ("continuous", "periodic", "time", "state")
+
+
+def parse_comms(text: str) -> tuple[str, float]:
+    """'state' -> ('state', 0.0); 'periodic:2' -> ('periodic', 2.0). ValueError otherwise."""
+    mode, _, rate = str(text).partition(":")
+    if mode not in COMMS_MODES:
+        raise ValueError(f"comms must be one of continuous, periodic:HZ, time, state; got {text!r}")
+    if mode == "periodic":
+        try:
+            rate_hz = float(rate)
+        except ValueError:
+            raise ValueError(f"periodic comms needs a rate, e.g. periodic:0.25; got {text!r}") from None
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            raise ValueError(f"periodic rate must be a positive number of Hz, got {rate!r}")
+        return mode, rate_hz
+    if rate:
+        raise ValueError(f"only periodic comms takes a rate; got {text!r}")
+    return mode, 0.0
 
 
 def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:

@@ -1,0 +1,58 @@
+"""How well the fleet keeps formation: the coordination error, measured on the truth.
+
+Each vehicle's true progress along its own path is gamma_i = s_i / L_i, with s_i the arc
+length of the path point closest to the vehicle's true position (not the autopilot's
+virtual target). While every vehicle's mission runs, the coordination error is
+
+    e(t) = max over pairs |gamma_i - gamma_j| * mean(L)      (metres)
+
+the distance, along a typical path, between the most advanced and the most delayed
+vehicle. The fleet has converged at the first time after which e stays at or below
+`converged_m` until the end; RMS and maximum are taken from then on.
+
+Reads: per-row gammas from the run log. Writes: nothing (the run log writes the series).
+Parameters: converged_m (scenario `coord_converged_m`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+@dataclass
+class CoordinationMetrics:
+    converged_m: float
+    start_s: float | None = None           # first instant with every mission running
+    times_s: list[float] = field(default_factory=list)
+    errors_m: list[float] = field(default_factory=list)
+
+    def add(self, t_s: float, gammas: list[float], mean_length_m: float) -> float:
+        """Record one instant where every mission runs; returns the error in metres."""
+        if self.start_s is None:
+            self.start_s = t_s
+        error_m = (max(gammas) - min(gammas)) * mean_length_m
+        self.times_s.append(t_s)
+        self.errors_m.append(error_m)
+        return error_m
+
+    def _converged_index(self) -> int | None:
+        k = len(self.errors_m)
+        while k > 0 and self.errors_m[k - 1] <= self.converged_m:
+            k -= 1
+        return k if k < len(self.errors_m) else None
+
+    def summary(self) -> dict:
+        k = self._converged_index()
+        if k is None or self.start_s is None:
+            return {"coordination_error_rms_m": None, "coordination_error_max_m": None, "converged_s": None,
+                    "coordination_samples": len(self.errors_m), "converged_threshold_m": self.converged_m}
+        tail = self.errors_m[k:]
+        return {
+            "coordination_error_rms_m": math.sqrt(sum(e * e for e in tail) / len(tail)),
+            "coordination_error_max_m": max(tail),
+            # seconds from the moment every mission was running
+            "converged_s": self.times_s[k] - self.start_s,
+            "coordination_samples": len(self.errors_m),
+            "converged_threshold_m": self.converged_m,
+        }
