@@ -21,6 +21,7 @@ from pathlib import Path
 
 import can
 
+from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.esc_link import EscLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
@@ -76,6 +77,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--signing-key", default=None, metavar="HEX|FILE",
                     help="MAVLink 2 signing key: 64 hex digits, or a file holding them")
     ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
+    ap.add_argument("--coop-log", type=Path, default=None,
+                    help="CSV of every coordination step (gamma, trigger value, broadcasts)")
     return ap.parse_args(argv)
 
 
@@ -132,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     bus_options = {"sim_time": True} if args.can_interface == "udp_loopback" else {}
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **bus_options)
     esc = EscLink(bus, params.get_int("CAN_NODE_ID"))
-    vehicle = Vehicle(params, esc, None)
+    acoustic = AcousticLink(args.vehicle_id)
+    coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
+    vehicle = Vehicle(params, esc, None, acoustic, coop_log)
     ground = None
     try:
         if not args.no_mavlink:
@@ -163,12 +168,15 @@ def main(argv: list[str] | None = None) -> int:
             esc.sync(tick.world_can_sender_id, tick.world_can_tx_count, CAN_SYNC_TIMEOUT_S)
             for reading in tick.readings:
                 vehicle.ingest_reading(reading)
+            acoustic.modem_status = tick.modem_status
+            for rx in tick.modem_rx:
+                vehicle.ingest_acoustic(rx)
             if ground is not None:
                 ground.service(tick.t_us)
             scheduler.run(tick.t_us)
             if ground is not None:
                 ground.report()
-            client.done(tick.seq, esc.tx_count, vehicle.belief())
+            client.done(tick.seq, esc.tx_count, vehicle.belief(), acoustic.take_outbox())
     except (ConnectionError, TimeoutError) as exc:
         log.warning("vehicle %d: lockstep ended: %s", args.vehicle_id, exc)
     except KeyboardInterrupt:
@@ -178,6 +186,8 @@ def main(argv: list[str] | None = None) -> int:
         bus.shutdown()
         if ground is not None:
             ground.close()
+        if coop_log is not None:
+            coop_log.close()
     return 0
 
 

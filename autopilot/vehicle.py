@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TextIO
 
 from autopilot.control import allocation, inner_loops, path_following
 from autopilot.control.vehicle_model import ThrusterCalibration, ThrusterGeometry, VehicleModel
+from autopilot.coop.session import CoopCommand as CoopStart
+from autopilot.coop.session import CoopSession
+from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.esc_link import EscLink
 from autopilot.mission.path import Path, build_path
 from autopilot.mission.wpl import Mission
@@ -27,16 +31,6 @@ from messages import lockstep as ls
 SEVERITY_INFO = mavlink2.MAV_SEVERITY_INFO
 
 
-@dataclass(frozen=True)
-class CoopStart:
-    """A cooperative start as commanded by MAV_CMD_MEDUSA_COOP_START (used by issue 4's laws)."""
-
-    start_time_s: float           # on the shared (simulated) clock
-    formation_speed_per_s: float  # u_L, the desired rate of gamma; 0 = from mission speed / length
-    comms_mode: int               # MEDUSA_COMMS_MODE
-    periodic_rate_hz: float
-
-
 @dataclass
 class ControlOutput:
     force_N: float = 0.0
@@ -45,9 +39,13 @@ class ControlOutput:
 
 
 class Vehicle:
-    def __init__(self, params: ParamStore, esc: EscLink, mission: Mission | None) -> None:
+    def __init__(self, params: ParamStore, esc: EscLink, mission: Mission | None,
+                 acoustic: AcousticLink | None = None, coop_log: TextIO | None = None) -> None:
         self.params = params
         self.esc = esc
+        self.acoustic = acoustic if acoustic is not None else AcousticLink(params.get_int("SYSID_THISMAV"))
+        self.coop_log = coop_log
+        self.coop_session: CoopSession | None = None
         self.model = VehicleModel()
         self.calibration = ThrusterCalibration()
         self.geometry = ThrusterGeometry()
@@ -66,6 +64,7 @@ class Vehicle:
         self.armed = False
         self.paused = False
         self.coop: CoopStart | None = None
+        self.speed_ref_m_s = self.speed_m_s
         # Item seq of each path waypoint (item 0 is home) and the arc length where it is passed.
         self.waypoint_seqs: list[int] = []
         self.waypoint_s_m: list[float] = []
@@ -125,11 +124,14 @@ class Vehicle:
         self.events.append((SEVERITY_INFO, f"mission started at item {max(first_seq, 1)}"))
 
     def start_cooperative(self, coop: CoopStart) -> None:
-        """Arm the cooperative start: the mission runs from the start at ``coop.start_time_s``."""
+        """Arm the cooperative start: the mission runs from the start at ``coop.start_time_s``
+        with its speed set by the coordination law (ValueError for parameters it refuses)."""
         if self.path is None:
             raise RuntimeError("no mission loaded")
         if not self.armed:
             raise RuntimeError("not armed")
+        self.coop_session = CoopSession(self.params.get_int("SYSID_THISMAV"), self.params, coop, self.path.length_m,
+                                        self.speed_m_s, self.acoustic, self.coop_log)
         self.coop = coop
         self.mission_state = ls.MISSION_IDLE
         self.s_m = 0.0
@@ -163,6 +165,12 @@ class Vehicle:
         self.paused = False
         self._idle()
         self.events.append((SEVERITY_INFO, "disarmed"))
+
+    def ingest_acoustic(self, rx: ls.ModemRx) -> None:
+        """A frame the acoustic modem received: a neighbour's coordination state, or refused."""
+        sample = self.acoustic.receive(rx)
+        if sample is not None and self.coop_session is not None:
+            self.coop_session.on_sample(sample)
 
     # ---------------------------------------------------------- sensors
     def ingest_reading(self, r: ls.SensorSample) -> None:
@@ -212,7 +220,11 @@ class Vehicle:
             self.events.append((SEVERITY_INFO, "mission complete"))
             self._idle()
             return
-        force_N = self.surge.update(self.speed_m_s, est.u_m_s, dt_s)
+        speed_ref_m_s = self.speed_m_s
+        if self.coop is not None and self.coop_session is not None:
+            speed_ref_m_s = self.coop_session.step(t_s, self.s_m)
+        self.speed_ref_m_s = speed_ref_m_s
+        force_N = self.surge.update(speed_ref_m_s, est.u_m_s, dt_s)
         torque_N_m = self.yaw.update(pf.yaw_rate_ref_rad_s, est.r_rad_s, est.u_m_s, dt_s)
         self._allocate(force_N, torque_N_m)
 

@@ -43,8 +43,9 @@ from sitl.dynamics import medusa
 from sitl.ground_setup import GroundSetup
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.run_log import RunLog
-from sitl.scenario import Scenario, load_scenario, parse_speedup
-from sitl.world import US_PER_S, AutopilotEndpoint, World
+from sitl.acoustic.network import AcousticNetwork
+from sitl.scenario import Scenario, load_scenario, parse_comms, parse_speedup
+from sitl.world import RNG_ACOUSTIC, US_PER_S, AutopilotEndpoint, World
 
 LOOPBACK = "127.0.0.1"
 CAN_INTERFACE = "udp_loopback"
@@ -105,7 +106,8 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
     ]
     cmd += ["--mavlink-port", str(scenario.mavlink_port_base + vehicle_id),
             "--gcs", f"{LOOPBACK}:{scenario.gcs_port}" if scenario.gcs_port else "none",
-            "--tlog", str(out_dir / f"vehicle_{vehicle_id}.tlog")]
+            "--tlog", str(out_dir / f"vehicle_{vehicle_id}.tlog"),
+            "--coop-log", str(out_dir / f"vehicle_{vehicle_id}_coord.csv")]
     if scenario.signing_key_hex:
         key_file = out_dir / "signing.key"
         if not key_file.exists():
@@ -154,6 +156,7 @@ class Fleet:
         self.world: World | None = None
         self.run_log: RunLog | None = None
         self.paths: list[Path] = []
+        self.acoustic: AcousticNetwork | None = None
         self.uploads: dict[int, FsPath] = {}  # vehicle id -> mission file the ground station uploads
         self.wall_time_s = 0.0
         self.peak_rss_mb: dict[str, float | None] = {}
@@ -171,7 +174,12 @@ class Fleet:
         self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True) for vid in range(1, sc.vehicles + 1)]
         self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
                               [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m)
-        self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log)
+        self.acoustic = AcousticNetwork(sc.vehicles, sc.acoustic, sc.modem,
+                                        np.random.default_rng([sc.seed, RNG_ACOUSTIC]),
+                                        ideal=parse_comms(sc.comms)[0] == "continuous",
+                                        log_path=self.out_dir / "acoustic.csv")
+        self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log,
+                           acoustic=self.acoustic)
         self.server = socket.create_server((LOOPBACK, 0))
         port = self.server.getsockname()[1]
         self.say(f"fleet: world lockstep server on tcp {LOOPBACK}:{port}, physics {sc.physics_rate_hz:g} Hz, "
@@ -235,7 +243,9 @@ class Fleet:
         assert self.world is not None
         sc = self.scenario
         world = self.world
-        setup = GroundSetup(sc, self.uploads)
+        # One formation speed for the fleet: the cruise speed over the mean path length.
+        lengths = [p.length_m for p in self.paths]
+        setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)))
         world.pacer = Pacer(sc.setup_speedup)
         setup.start()
         start_us = round(sc.coop_start_s * US_PER_S)
@@ -295,6 +305,7 @@ class Fleet:
                 "esc_timeouts": sum(e.timeouts for e in w.vbus[i].escs),
                 "can_frames": self.run_log.can_frames[i],
                 "can_rejected": dict(w.vbus[i].decoder.rejected),
+                **self.acoustic.vehicle_metrics(i, w.t_s),
             }
         return {
             "seed": self.scenario.seed,
@@ -319,6 +330,8 @@ class Fleet:
                     except OSError:
                         pass
                     ap.link.close()
+        if self.acoustic is not None:
+            self.acoustic.close()
         for p in self.processes.values():
             try:
                 p.wait(timeout=SHUTDOWN_TIMEOUT_S)

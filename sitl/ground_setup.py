@@ -23,16 +23,23 @@ from pathlib import Path
 from autopilot.mission.wpl import read_wpl
 from gcs_tools import mavlink_client as gcs
 from messages.dialect import load
-from sitl.scenario import Scenario
+from sitl.scenario import Scenario, parse_comms
 
 mav = load()
 LOOPBACK = "127.0.0.1"
 ARM = 1.0
+COMMS_MODE_IDS = {
+    "continuous": mav.MEDUSA_COMMS_MODE_CONTINUOUS,
+    "periodic": mav.MEDUSA_COMMS_MODE_PERIODIC,
+    "time": mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED,
+    "state": mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED,
+}
 
 
 class GroundSetup:
-    def __init__(self, scenario: Scenario, mission_files: dict[int, Path]) -> None:
+    def __init__(self, scenario: Scenario, mission_files: dict[int, Path], formation_speed_per_s: float) -> None:
         self.scenario = scenario
+        self.formation_speed_per_s = formation_speed_per_s
         self.mission_files = mission_files
         self.error: str | None = None
         self.done = threading.Event()
@@ -61,8 +68,11 @@ class GroundSetup:
                 if result != mav.MAV_RESULT_ACCEPTED:
                     raise gcs.GcsError(f"vehicle {vid} refused to arm: {gcs.enum_name('MAV_RESULT', result)}")
                 self.log.append(f"vehicle {vid}: mission of {len(items)} items uploaded and verified, armed")
-            gcs.coop_start(conns, sc.coop_start_s, timeout_s=timeout_s)
-            self.log.append(f"cooperative start at t={sc.coop_start_s:g} s accepted by vehicles {sorted(conns)}")
+            mode, rate_hz = parse_comms(sc.comms)
+            gcs.coop_start(conns, sc.coop_start_s, formation_speed=self.formation_speed_per_s,
+                           comms_mode=COMMS_MODE_IDS[mode], periodic_rate_hz=rate_hz, timeout_s=timeout_s)
+            self.log.append(f"cooperative start at t={sc.coop_start_s:g} s, u_L={self.formation_speed_per_s:.6f} 1/s, "
+                            f"comms {sc.comms}: accepted by vehicles {sorted(conns)}")
         except (gcs.GcsError, OSError, ValueError) as exc:
             self.error = str(exc)
         finally:

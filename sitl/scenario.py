@@ -13,6 +13,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from sitl.acoustic.medium import AcousticParams
+from sitl.devices.acoustic_modem import ModemParams
 from sitl.devices.esc import EscParams
 from sitl.devices.nav_sensors import NavSensorParams
 
@@ -90,6 +92,8 @@ class Scenario:
     starts: tuple[VehicleStart, ...] = ()
     faults: tuple[FaultSpec, ...] = ()
     autopilot_params: dict[str, float] = field(default_factory=dict)
+    acoustic: AcousticParams = AcousticParams()
+    modem: ModemParams = ModemParams()
 
     def offsets_m(self) -> list[float]:
         if self.formation_offsets_m:
@@ -143,7 +147,8 @@ class Scenario:
         return self
 
 
-_NESTED = {"lawnmower": LawnmowerSpec, "current": CurrentSpec, "sensors": NavSensorParams, "esc": EscParams}
+_NESTED = {"lawnmower": LawnmowerSpec, "current": CurrentSpec, "sensors": NavSensorParams, "esc": EscParams,
+           "acoustic": AcousticParams, "modem": ModemParams}
 
 
 def _build(cls, table: dict[str, Any], where: str):

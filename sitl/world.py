@@ -49,9 +49,10 @@ from sitl.devices.nav_sensors import NavSensorSuite
 from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
+from sitl.acoustic.network import AcousticNetwork
 from sitl.pacer import Pacer
 from sitl.run_log import TruthSnapshot
-from sitl.scenario import Scenario
+from sitl.scenario import Scenario, parse_comms
 
 log = logging.getLogger("sitl.world")
 
@@ -60,6 +61,9 @@ ESC_COUNT = 2
 # Seed-stream purposes, so that adding a random source never shifts another's numbers.
 RNG_SENSORS = 1
 RNG_CURRENT = 2
+RNG_ACOUSTIC = 3
+# columns (north, east) of the state the acoustic medium needs
+MEDIUM_XY_COLUMNS = [medusa.X_M, medusa.Y_M]
 
 
 @dataclass
@@ -78,6 +82,7 @@ class AutopilotEndpoint:
     drop_reason: str = ""
     dropped_at_us: int | None = None
     pending: list[ls.SensorSample] = field(default_factory=list)
+    pending_modem: list[ls.ModemRx] = field(default_factory=list)
     belief: ls.Belief = ls.Belief()
     expected_can_count: int = 0
 
@@ -105,6 +110,7 @@ class World:
         thruster_params: ThrusterParams = ThrusterParams(),
         model_params: medusa.MedusaParams = medusa.MedusaParams(),
         run_log=None,
+        acoustic: AcousticNetwork | None = None,
     ) -> None:
         n = scenario.vehicles
         if initial_states.shape != (n, 6):
@@ -139,6 +145,11 @@ class World:
         ]
         self.autopilots: dict[int, AutopilotEndpoint] = {}
         self.run_log = run_log
+        if acoustic is None:
+            acoustic = AcousticNetwork(n, scenario.acoustic, scenario.modem,
+                                       np.random.default_rng([scenario.seed, RNG_ACOUSTIC]),
+                                       ideal=parse_comms(scenario.comms)[0] == "continuous")
+        self.acoustic = acoustic
         self._log_period_us = round(US_PER_S / scenario.log_rate_hz)
         self._next_log_us = 0
         self._kills = sorted((round(f.kill_at_s * US_PER_S), f.vehicle) for f in scenario.faults)
@@ -242,6 +253,12 @@ class World:
                     ls.SensorSample(int(r.kind), r.t_us, r.values[0], r.values[1] if len(r.values) > 1 else 0.0)
                     for r in readings
                 )
+        self.acoustic.step(self.t_us, self.state[:, MEDIUM_XY_COLUMNS])
+        for i in range(self.n):
+            rx = self.acoustic.take_received(i)
+            ap = self.autopilots.get(i)
+            if rx and ap is not None and ap.alive:
+                ap.pending_modem.extend(rx)
         self.pacer.wait_until(self.t_s)
 
     # ------------------------------------------------------------- lockstep
@@ -249,8 +266,10 @@ class World:
         vb = self.vbus[ap.vehicle_index]
         ap.seq += 1
         ap.next_tick_us += ap.tick_period_us
-        tick = ls.Tick(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), tuple(ap.pending))
+        tick = ls.Tick(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), tuple(ap.pending),
+                       tuple(ap.pending_modem), self.acoustic.status(ap.vehicle_index))
         ap.pending.clear()
+        ap.pending_modem.clear()
         try:
             ap.link.send(ls.encode_tick(tick))
             self.ticks_sent += 1
@@ -298,6 +317,10 @@ class World:
             return
         ap.belief = reply.belief
         ap.expected_can_count = reply.can_tx_count
+        if reply.modem_tx:
+            # The frames reach the modem's queue now (in a pipelined tick, one tick after the
+            # autopilot wrote them: the serial line and modem firmware latency).
+            self.acoustic.submit(ap.vehicle_index, reply.modem_tx, self.t_us)
 
     def _service_bus(self, i: int, vb: VehicleBus, ap: AutopilotEndpoint | None, t_us: int) -> None:
         frames: list[can.Message]

@@ -269,7 +269,11 @@ class GroundLink:
             self.statustext(mav.MAV_SEVERITY_WARNING,
                             f"cooperative start denied: start time {start_s:.2f} s is in the past (now {now_s:.2f} s)")
             return mav.MAV_RESULT_DENIED
-        v.start_cooperative(CoopStart(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz))
+        try:
+            v.start_cooperative(CoopStart(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz))
+        except ValueError as exc:
+            self.statustext(mav.MAV_SEVERITY_WARNING, f"cooperative start denied: {exc}")
+            return mav.MAV_RESULT_DENIED
         self.mission.set_current(1)
         return mav.MAV_RESULT_ACCEPTED
 

@@ -52,6 +52,8 @@ deliveries. Times passed to ``start_transmission`` and ``advance`` must never de
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import math
 from dataclasses import dataclass
 
@@ -214,6 +216,8 @@ class AcousticMedium:
         # Outage timeline: generated lazily up to _outage_horizon_us.
         self._outages: list[tuple[int, int]] = []
         self._outage_horizon_us = 0
+        #: called as on_transmit(t_us, node, payload) for every transmission (logging, tests)
+        self.on_transmit: Callable[[int, int, bytes], None] | None = None
 
     # --- read-only views -------------------------------------------------------------
 
@@ -299,6 +303,8 @@ class AcousticMedium:
         counters = self._counters[node]
         counters["sent"] += 1
         counters["airtime_us"] += airtime_us
+        if self.on_transmit is not None:
+            self.on_transmit(t_us, node, payload)
         return end_us
 
     def advance(self, t_us: int, positions_ne_m=None) -> list[Delivery]:

@@ -1,0 +1,117 @@
+"""One cooperative mission on one vehicle: the coordinator built from parameters and the start command.
+
+Glue between the pure laws (`coordination`, `triggers`), the vehicle's parameters, the
+MAV_CMD_MEDUSA_COOP_START it was given, and its acoustic link. Each control step
+`speed_reference` samples gamma and returns the surge speed the formation asks for, and
+`maybe_broadcast` sends MEDUSA_COORD_STATE when the trigger says so. Every step is logged
+(time, gamma, trigger value h, sent or not), so a test can check that each frame left when
+its trigger function was non-negative.
+
+Reads: parameters COOP_* and ETC_*, the start command, received coordination samples.
+Writes: frames to the acoustic link, rows to an optional CSV log.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from typing import TextIO
+
+from autopilot.coop.coordination import CommGraph, CoordinationParams, Coordinator
+from autopilot.coop.triggers import StateTrigger, TimeTrigger, trigger_for_mode
+from autopilot.links.acoustic_link import AcousticLink, CoordSample
+from autopilot.params import ParamStore
+from messages.dialect import load
+
+mav = load()
+
+US_PER_S = 1_000_000
+MAX_MASK_VEHICLES = 24
+LOG_COLUMNS = ("t_s", "gamma", "trigger_h", "sent", "speed_ref_m_s", "own_error", "neighbours_heard")
+
+
+def neighbours_from_mask(vehicle_id: int, mask: int, fleet_size_hint: int | None = None) -> list[int]:
+    """Neighbour ids from COOP_NBR_MASK; mask 0 = the paper's Fig. 6 line (i - 1 and i + 1).
+
+    Without a fleet size the line graph assumes neighbours i - 1 (if >= 1) and i + 1; with
+    the paper's three vehicles that is 1-2-3.
+    """
+    if mask:
+        return [k for k in range(1, MAX_MASK_VEHICLES + 1) if mask >> (k - 1) & 1 and k != vehicle_id]
+    out = [vehicle_id - 1] if vehicle_id > 1 else []
+    if fleet_size_hint is None or vehicle_id < fleet_size_hint:
+        out.append(vehicle_id + 1)
+    return out
+
+
+@dataclass(frozen=True)
+class CoopCommand:
+    start_time_s: float
+    formation_speed_per_s: float   # u_L
+    comms_mode: int
+    periodic_rate_hz: float
+
+
+class CoopSession:
+    def __init__(self, vehicle_id: int, params: ParamStore, command: CoopCommand, path_length_m: float,
+                 cruise_speed_m_s: float, link: AcousticLink, log: TextIO | None = None,
+                 fleet_size_hint: int | None = None) -> None:
+        u_L = command.formation_speed_per_s
+        if u_L == 0.0:
+            # The command's "derive it" value: this vehicle's own cruise over its own path.
+            # A fleet should send one common u_L (vehicles' paths differ in length).
+            u_L = cruise_speed_m_s / path_length_m
+        coord_params = CoordinationParams.from_ratio(
+            u_L, params["COOP_KXI_RATIO"], k_gamma=params["COOP_K_GAMMA"],
+            use_mean=bool(params.get_int("COOP_USE_MEAN")), delay_compensation=bool(params.get_int("COOP_DELAY_COMP")))
+        neighbours = neighbours_from_mask(vehicle_id, params.get_int("COOP_NBR_MASK"), fleet_size_hint)
+        # This vehicle knows only its own links: a star around it is the graph it can check.
+        graph = CommGraph.from_edges([(vehicle_id, j) for j in neighbours], ids=[vehicle_id, *neighbours])
+        # The minimum gap guards the event triggers against bursts the modem cannot carry;
+        # the periodic and continuous baselines send at their own rate by definition.
+        event_triggered = command.comms_mode in (mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED,
+                                                 mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED)
+        trigger = trigger_for_mode(
+            command.comms_mode, command.start_time_s, periodic_rate_hz=command.periodic_rate_hz,
+            n_neighbours=len(neighbours), min_inter_event_s=params["ETC_MIN_GAP_S"] if event_triggered else 0.0,
+            time_template=TimeTrigger(c1=params["ETC_C1"], c2=params["ETC_C2"], alpha_per_s=params["ETC_ALPHA"]),
+            state_template=StateTrigger(theta_i=params["ETC_THETA"], sigma=params["ETC_SIGMA"], eps0=params["ETC_EPS0"]))
+        self.command = command
+        self.u_L_per_s = u_L
+        self.path_length_m = path_length_m
+        self.neighbours = neighbours
+        self.coordinator = Coordinator(vehicle_id, graph, coord_params, trigger)
+        self.link = link
+        self.received = 0
+        self.ignored = 0
+        self._log = csv.writer(log, lineterminator="\n") if log is not None else None
+        self._log_file = log
+        if self._log is not None:
+            self._log.writerow(LOG_COLUMNS)
+
+    def on_sample(self, sample: CoordSample) -> None:
+        if self.coordinator.on_receive(sample.sender_id, sample.gamma, sample.sampled_s, sample.received_s):
+            self.received += 1
+        else:
+            self.ignored += 1
+
+    def step(self, t_s: float, s_m: float) -> float:
+        """Control step: the speed reference (m/s) now, broadcasting first if the trigger fires."""
+        c = self.coordinator
+        speed_m_s = c.update(t_s, s_m, self.path_length_m)
+        h = c.trigger_value(t_s)
+        sent = c.wants_to_send(t_s)
+        if sent:
+            gamma, sampled_s = c.broadcast_state()
+            self.link.send_coord_state(gamma, round(sampled_s * US_PER_S))
+            c.mark_sent(t_s)
+        if self._log is not None:
+            self._log.writerow((f"{t_s:.2f}", f"{c.gamma:.9f}", f"{h:.6e}" if math.isfinite(h) else str(h),
+                                int(sent), f"{speed_m_s:.4f}", f"{c.own_error():.6e}",
+                                len(c.neighbour_estimates(t_s))))
+        return speed_m_s
+
+    def close(self) -> None:
+        if self._log_file is not None:
+            self._log_file.flush()
