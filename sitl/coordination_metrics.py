@@ -8,10 +8,12 @@ virtual target). While every vehicle's mission runs, the coordination error is
 
 the distance, along a typical path, between the most advanced and the most delayed
 vehicle. The fleet has converged at the first time after which e stays at or below
-`converged_m` until the end; RMS and maximum are taken from then on.
+`converged_m` until the end; the steady RMS and maximum are taken from `steady_after_s`
+later (right after the crossing, e is by definition just under the threshold, which says
+nothing about the steady state).
 
 Reads: per-row gammas from the run log. Writes: nothing (the run log writes the series).
-Parameters: converged_m (scenario `coord_converged_m`).
+Parameters: converged_m, steady_after_s (scenario `coord_converged_m`, `coord_steady_after_s`).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from dataclasses import dataclass, field
 @dataclass
 class CoordinationMetrics:
     converged_m: float
+    steady_after_s: float = 0.0
     start_s: float | None = None           # first instant with every mission running
     times_s: list[float] = field(default_factory=list)
     errors_m: list[float] = field(default_factory=list)
@@ -47,7 +50,10 @@ class CoordinationMetrics:
         if k is None or self.start_s is None:
             return {"coordination_error_rms_m": None, "coordination_error_max_m": None, "converged_s": None,
                     "coordination_samples": len(self.errors_m), "converged_threshold_m": self.converged_m}
-        tail = self.errors_m[k:]
+        steady_from_s = self.times_s[k] + self.steady_after_s
+        tail = [e for t, e in zip(self.times_s[k:], self.errors_m[k:]) if t >= steady_from_s]
+        if not tail:
+            tail = self.errors_m[k:]  # converged too late for a steady window: use what there is
         return {
             "coordination_error_rms_m": math.sqrt(sum(e * e for e in tail) / len(tail)),
             "coordination_error_max_m": max(tail),
@@ -55,4 +61,5 @@ class CoordinationMetrics:
             "converged_s": self.times_s[k] - self.start_s,
             "coordination_samples": len(self.errors_m),
             "converged_threshold_m": self.converged_m,
+            "steady_samples": len(tail),
         }

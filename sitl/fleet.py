@@ -173,7 +173,8 @@ class Fleet:
         self.paths = plan_missions(sc, self.out_dir)
         self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True) for vid in range(1, sc.vehicles + 1)]
         self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
-                              [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m)
+                              [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m,
+                              sc.coord_steady_after_s)
         self.acoustic = AcousticNetwork(sc.vehicles, sc.acoustic, sc.modem,
                                         np.random.default_rng([sc.seed, RNG_ACOUSTIC]),
                                         ideal=parse_comms(sc.comms)[0] == "continuous",

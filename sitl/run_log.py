@@ -83,7 +83,7 @@ def _f(x: float, digits: int = 4) -> str:
 
 class RunLog:
     def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[Path | None], can_channel_labels: list[str],
-                 coord_converged_m: float = 1.0) -> None:
+                 coord_converged_m: float = 1.0, coord_steady_after_s: float = 0.0) -> None:
         out_dir.mkdir(parents=True, exist_ok=True)
         self.out_dir = out_dir
         self.vehicle_ids = vehicle_ids
@@ -99,7 +99,7 @@ class RunLog:
         ]
         self.can_frames = [0] * len(vehicle_ids)
         self._last_t_us: int | None = None
-        self.coordination = CoordinationMetrics(coord_converged_m)
+        self.coordination = CoordinationMetrics(coord_converged_m, coord_steady_after_s)
         lengths = [p.length_m for p in paths if p is not None]
         self._mean_length_m = sum(lengths) / len(lengths) if lengths else 0.0
         self._fleet_file = open(out_dir / "fleet.csv", "w", newline="")

@@ -85,6 +85,7 @@ class Scenario:
     # "time" (eq. 14) or "state" (eq. 15).
     comms: str = "state"
     coord_converged_m: float = 1.0   # coordination error at or below which the fleet counts as converged
+    coord_steady_after_s: float = 30.0  # steady-state statistics start this long after convergence
     lawnmower: LawnmowerSpec = LawnmowerSpec()
     current: CurrentSpec = CurrentSpec()
     sensors: NavSensorParams = NavSensorParams()
@@ -120,6 +121,8 @@ class Scenario:
         if not 1024 <= self.can_port_base <= 65535 - self.vehicles:
             raise ValueError("can_port_base out of range")
         parse_comms(self.comms)
+        if not (self.coord_steady_after_s >= 0 and math.isfinite(self.coord_steady_after_s)):
+            raise ValueError("coord_steady_after_s must be a finite time >= 0 s")
         if not (self.coord_converged_m > 0 and math.isfinite(self.coord_converged_m)):
             raise ValueError("coord_converged_m must be a positive distance")
         if self.mission_upload not in ("mavlink", "file"):
