@@ -536,6 +536,7 @@ class _Telemetry:
     state: Optional[str] = None
     health: Optional[str] = None
     text: Optional[str] = None
+    gamma: Optional[float] = None   # cooperative path progress (MEDUSA_COORD_STATE)
     kinds: set[str] = field(default_factory=set)
 
 
@@ -573,6 +574,8 @@ class FleetStatus:
             t.health = "FAULT" if faulty else "ok"
         elif kind == "STATUSTEXT":
             t.text = msg.text
+        elif kind == "MEDUSA_COORD_STATE":
+            t.gamma = msg.gamma
         elif kind == "BAD_DATA":
             return False
         t.kinds.add(kind)
@@ -588,7 +591,7 @@ class FleetStatus:
 
     def table(self, now_s: float) -> str:
         head = (f"{'id':>3} {'lat_deg':>11} {'lon_deg':>11} {'north_m':>8} {'east_m':>8} "
-                f"{'speed_m_s':>9} {'item':>9} {'armed':>7} {'state':>11} {'health':>6} "
+                f"{'speed_m_s':>9} {'item':>9} {'gamma':>7} {'armed':>7} {'state':>11} {'health':>6} "
                 f"{'age_s':>7}  text")
         rows = [head]
         for sid, t in self.vehicles.items():
@@ -606,7 +609,7 @@ class FleetStatus:
             rows.append(" ".join([
                 f"{sid:>3}", _cell(t.lat_deg, ".7f", 11), _cell(t.lon_deg, ".7f", 11),
                 _cell(t.north_m, ".2f", 8), _cell(t.east_m, ".2f", 8),
-                _cell(t.speed_m_s, ".2f", 9), _cell(item, "", 9), _cell(armed, "", 7),
+                _cell(t.speed_m_s, ".2f", 9), _cell(item, "", 9), _cell(t.gamma, ".4f", 7), _cell(armed, "", 7),
                 _cell(t.state, "", 11), _cell(t.health, "", 6), f"{age:>7}"]) + f"  {text}")
         return "\n".join(rows) + "\n"
 

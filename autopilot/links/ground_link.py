@@ -80,6 +80,7 @@ class GroundLink:
                 sysid, PARAM_PROTOCOL_CAPABILITIES),
             mav.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             mav.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+            mav.MAVLINK_MSG_ID_MEDUSA_COORD_STATE: self._coord_state,
         }
 
     # ------------------------------------------------------------ scheduler
@@ -186,6 +187,12 @@ class GroundLink:
     def _mission_current(self) -> Any:
         self.mission.mission_state = self._mission_state()
         return self.mission.current_message()
+
+    def _coord_state(self) -> Any:
+        """gamma = s / L now (the value a coordination broadcast would carry)."""
+        v = self.vehicle
+        gamma = v.s_m / v.path.length_m if v.path is not None else 0.0
+        return mav.MAVLink_medusa_coord_state_message(self.t_us // (US_PER_S // MS_PER_S), gamma)
 
     def _system_time(self) -> Any:
         # No wall clock on the vehicle: time_unix_usec 0 means "unknown" (common.xml).

@@ -57,6 +57,7 @@ DEFAULT_STREAM_RATES_HZ: dict[str, float] = {
     "LOCAL_POSITION_NED": 5.0,
     "GLOBAL_POSITION_INT": 5.0,
     "MISSION_CURRENT": 1.0,
+    "MEDUSA_COORD_STATE": 1.0,   # the coordination state, for the ground station's view
 }
 
 # Wire type limits (properties of C integer types, not MAVLink numbers).
