@@ -39,7 +39,7 @@ def test_same_seed_gives_identical_csv_and_other_seed_differs(tmp_path):
     run_fleet(scenario(seed=7, duration_s=SHORT_S), b, quiet=True)
     run_fleet(scenario(seed=8, duration_s=SHORT_S), c, quiet=True)
     ca, cb, cc = _csvs(a), _csvs(b), _csvs(c)
-    assert len(ca) == 3
+    assert len(ca) == 6  # truth/belief CSV and the autopilot's coordination log per vehicle
     assert ca == cb
     assert all(ca[name] != cc[name] for name in ca)
 
