@@ -9,6 +9,10 @@ $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[test,bench]'
+	# Byte-compile now: every autopilot process imports the 1.8 MB generated MAVLink
+	# dialect, which costs 0.25 s and 70 MB of peak memory per process when compiled on
+	# import (e.g. where PYTHONDONTWRITEBYTECODE is set) and 0.02 s / 20 MB from bytecode.
+	$(PY) -m compileall -q messages autopilot sitl gcs_tools
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -75,7 +75,7 @@ class Scenario:
     # station, arms and sends the cooperative start) or "file" (given at boot, autostarted).
     mission_upload: str = "mavlink"
     coop_start_s: float = 20.0       # simulated time of the cooperative start (mavlink upload)
-    setup_speedup: float = 4.0       # pace of the world while the ground station sets up the fleet
+    setup_speedup: float = 10.0      # pace of the world while the ground station sets up the fleet
     setup_timeout_s: float = 10.0    # wall seconds a ground-station step may take
     mavlink_port_base: int = 14600   # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
     gcs_port: int = 14550            # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off

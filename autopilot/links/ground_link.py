@@ -66,6 +66,8 @@ class GroundLink:
         self._requested: list[int] = []
         self._statustext_id = 0
         self.t_us = 0
+        self._snapshot: telemetry.VehicleSnapshot | None = None
+        self._snapshot_t_us = -1
         self.loop_rate_hz = float(params["SCHED_LOOP_HZ"])
         # message id -> (scheduler task, default rate Hz)
         self.streams: dict[int, tuple[Task, float]] = {}
@@ -103,6 +105,7 @@ class GroundLink:
     def service(self, t_us: int) -> None:
         """Run once per tick, before the vehicle's tasks: receive, answer, report."""
         self.t_us = t_us
+        self._snapshot = None  # the tick's tasks have not run yet
         now_s = t_us / US_PER_S
         for msg in self.endpoint.receive(t_us):
             kind = msg.get_type()
@@ -124,6 +127,7 @@ class GroundLink:
 
     def report(self) -> None:
         """Mission progress and vehicle events since the last call, then requested messages."""
+        self._snapshot = None  # after the tick's tasks: requested messages see their result
         v = self.vehicle
         self.mission.mission_state = self._mission_state()
         for seq in v.reached_seqs:
@@ -145,6 +149,13 @@ class GroundLink:
 
     # ------------------------------------------------------------- building
     def snapshot(self) -> telemetry.VehicleSnapshot:
+        """The vehicle's state for telemetry, built once per tick (the streams share it)."""
+        if self._snapshot is None or self._snapshot_t_us != self.t_us:
+            self._snapshot = self._build_snapshot()
+            self._snapshot_t_us = self.t_us
+        return self._snapshot
+
+    def _build_snapshot(self) -> telemetry.VehicleSnapshot:
         v = self.vehicle
         e = v.estimate
         esc = list(v.esc.esc.values())
