@@ -366,6 +366,12 @@ def summary_table(report: dict) -> str:
         rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
         mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
         rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} {v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
+    fleet = report.get("fleet") or {}
+    if fleet.get("converged_s") is not None:
+        broadcasts = sum(v.get("broadcasts", 0) for v in report["vehicles"].values())
+        rows.append(f"coordination ({report.get('comms')}): converged after {fleet['converged_s']:.1f} s, "
+                    f"error RMS {fleet['coordination_error_rms_m']:.3f} m, max {fleet['coordination_error_max_m']:.3f} m; "
+                    f"{broadcasts} acoustic broadcasts")
     rtf = report["real_time_factor"]
     rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "
                 f"{rtf:.1f}x real time" if rtf else "")
