@@ -51,6 +51,7 @@ def task_table(v: Vehicle, p: ParamStore, ground: GroundLink | None) -> list[Tas
     tasks = [
         #     name            rate (Hz)                  function
         Task("control",      p["CTRL_RATE_HZ"],         v.control_task),
+        Task("etc_check",    p["ETC_CHECK_HZ"],         v.etc_check_task),
         Task("esc_command",  p["ESC_CMD_RATE_HZ"],      v.esc_command_task),
         Task("esc_monitor",  p["ESC_MON_RATE_HZ"],      v.esc_monitor_task),
     ]

@@ -77,6 +77,7 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("COOP_K_GAMMA", "", 200.0, 1.0, 1e5, "Slope of the tanh in the speed law (1 = the paper's law)"),
     P("COOP_USE_MEAN", "", 0, 0, 1, "1: mean over neighbours in the speed law (DSOR stack), 0: sum (paper)", integer=True),
     P("COOP_DELAY_COMP", "", 1, 0, 1, "1: compensate each received gamma for its age (sample time in the frame)", integer=True),
+    P("ETC_CHECK_HZ", "Hz", 10, 1, 20, "Rate of the event-triggered communication check (after each control step)"),
     P("ETC_MIN_GAP_S", "s", 1.0, 0.0, 60.0, "Minimum time between two coordination broadcasts (modem airtime)"),
     P("ETC_C1", "", 5e-3, 1e-6, 1.0, "Time trigger (eq. 14): floor c1 of eta(t) = c1 + c2 exp(-alpha t)"),
     P("ETC_C2", "", 0.1, 0.0, 10.0, "Time trigger (eq. 14): decaying part c2 of eta(t)"),

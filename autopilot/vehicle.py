@@ -222,11 +222,17 @@ class Vehicle:
             return
         speed_ref_m_s = self.speed_m_s
         if self.coop is not None and self.coop_session is not None:
-            speed_ref_m_s = self.coop_session.step(t_s, self.s_m)
+            speed_ref_m_s = self.coop_session.speed_reference(t_s, self.s_m)
         self.speed_ref_m_s = speed_ref_m_s
         force_N = self.surge.update(speed_ref_m_s, est.u_m_s, dt_s)
         torque_N_m = self.yaw.update(pf.yaw_rate_ref_rad_s, est.r_rad_s, est.u_m_s, dt_s)
         self._allocate(force_N, torque_N_m)
+
+    def etc_check_task(self, t_s: float, dt_s: float) -> None:
+        """Event-triggered communication: broadcast gamma when the trigger function is >= 0."""
+        if (self.coop_session is not None and self.coop is not None and self.armed and not self.paused
+                and self.mission_state == ls.MISSION_ACTIVE):
+            self.coop_session.check_trigger(t_s)
 
     def esc_command_task(self, t_s: float, dt_s: float) -> None:
         self.esc.send_raw_command(list(self.output.raw), t_s)

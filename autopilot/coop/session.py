@@ -2,8 +2,9 @@
 
 Glue between the pure laws (`coordination`, `triggers`), the vehicle's parameters, the
 MAV_CMD_MEDUSA_COOP_START it was given, and its acoustic link. Each control step
-`speed_reference` samples gamma and returns the surge speed the formation asks for, and
-`maybe_broadcast` sends MEDUSA_COORD_STATE when the trigger says so. Every step is logged
+`speed_reference` samples gamma and returns the surge speed the formation asks for; the
+ETC check task (`check_trigger`, its own row in the task table) sends MEDUSA_COORD_STATE
+when the trigger says so. Every step is logged
 (time, gamma, trigger value h, sent or not), so a test can check that each frame left when
 its trigger function was non-negative.
 
@@ -85,6 +86,7 @@ class CoopSession:
         self.link = link
         self.received = 0
         self.ignored = 0
+        self._speed_m_s = 0.0
         self._log = csv.writer(log, lineterminator="\n") if log is not None else None
         self._log_file = log
         if self._log is not None:
@@ -96,10 +98,16 @@ class CoopSession:
         else:
             self.ignored += 1
 
-    def step(self, t_s: float, s_m: float) -> float:
-        """Control step: the speed reference (m/s) now, broadcasting first if the trigger fires."""
+    def speed_reference(self, t_s: float, s_m: float) -> float:
+        """Control step: sample gamma and return the speed the formation asks for (m/s)."""
+        self._speed_m_s = self.coordinator.update(t_s, s_m, self.path_length_m)
+        return self._speed_m_s
+
+    def check_trigger(self, t_s: float) -> bool:
+        """ETC check: broadcast the last gamma sample if the trigger fires now; log the step."""
         c = self.coordinator
-        speed_m_s = c.update(t_s, s_m, self.path_length_m)
+        if c.gamma is None:
+            return False  # the mission has not started
         h = c.trigger_value(t_s)
         sent = c.wants_to_send(t_s)
         if sent:
@@ -108,8 +116,14 @@ class CoopSession:
             c.mark_sent(t_s)
         if self._log is not None:
             self._log.writerow((f"{t_s:.2f}", f"{c.gamma:.9f}", f"{h:.6e}" if math.isfinite(h) else str(h),
-                                int(sent), f"{speed_m_s:.4f}", f"{c.own_error():.6e}",
+                                int(sent), f"{self._speed_m_s:.4f}", f"{c.own_error():.6e}",
                                 len(c.neighbour_estimates(t_s))))
+        return sent
+
+    def step(self, t_s: float, s_m: float) -> float:
+        """Both at once (control step then ETC check), for callers without a task table."""
+        speed_m_s = self.speed_reference(t_s, s_m)
+        self.check_trigger(t_s)
         return speed_m_s
 
     def close(self) -> None:
