@@ -537,6 +537,8 @@ class _Telemetry:
     health: Optional[str] = None
     text: Optional[str] = None
     gamma: Optional[float] = None   # cooperative path progress (MEDUSA_COORD_STATE)
+    modem_queue: Optional[int] = None  # acoustic modem transmit queue (MEDUSA_MODEM_STATUS)
+    modem_dropped: Optional[int] = None
     kinds: set[str] = field(default_factory=set)
 
 
@@ -576,6 +578,8 @@ class FleetStatus:
             t.text = msg.text
         elif kind == "MEDUSA_COORD_STATE":
             t.gamma = msg.gamma
+        elif kind == "MEDUSA_MODEM_STATUS":
+            t.modem_queue, t.modem_dropped = msg.tx_queue_len, msg.tx_dropped
         elif kind == "BAD_DATA":
             return False
         t.kinds.add(kind)
@@ -591,8 +595,8 @@ class FleetStatus:
 
     def table(self, now_s: float) -> str:
         head = (f"{'id':>3} {'lat_deg':>11} {'lon_deg':>11} {'north_m':>8} {'east_m':>8} "
-                f"{'speed_m_s':>9} {'item':>9} {'gamma':>7} {'armed':>7} {'state':>11} {'health':>6} "
-                f"{'age_s':>7}  text")
+                f"{'speed_m_s':>9} {'item':>9} {'gamma':>7} {'modem_q':>7} {'armed':>7} {'state':>11} "
+                f"{'health':>6} {'age_s':>7}  text")
         rows = [head]
         for sid, t in self.vehicles.items():
             if t.mission_seq is None:
@@ -609,7 +613,9 @@ class FleetStatus:
             rows.append(" ".join([
                 f"{sid:>3}", _cell(t.lat_deg, ".7f", 11), _cell(t.lon_deg, ".7f", 11),
                 _cell(t.north_m, ".2f", 8), _cell(t.east_m, ".2f", 8),
-                _cell(t.speed_m_s, ".2f", 9), _cell(item, "", 9), _cell(t.gamma, ".4f", 7), _cell(armed, "", 7),
+                _cell(t.speed_m_s, ".2f", 9), _cell(item, "", 9), _cell(t.gamma, ".4f", 7),
+                _cell(None if t.modem_queue is None else f"{t.modem_queue}/{t.modem_dropped}", "", 7),
+                _cell(armed, "", 7),
                 _cell(t.state, "", 11), _cell(t.health, "", 6), f"{age:>7}"]) + f"  {text}")
         return "\n".join(rows) + "\n"
 

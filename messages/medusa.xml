@@ -50,5 +50,14 @@
       <field type="uint32_t" name="time_boot_ms" units="ms">Time at which gamma was sampled, on the sender's boot clock (in SITL the shared simulated clock).</field>
       <field type="float" name="gamma">Normalised path progress gamma = s/L (arc length over path length), dimensionless (mavschema.xsd has no unit string for a pure number).</field>
     </message>
+    <message id="53001" name="MEDUSA_MODEM_STATUS">
+      <description>State of the vehicle's acoustic modem (its transmit queue and what it sent, dropped, received and refused), for the ground station. Sent on the ground link, not on the acoustic link.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Timestamp (time since system boot; in SITL the shared simulated clock).</field>
+      <field type="uint32_t" name="tx_sent">Frames the modem has transmitted since boot (a count, dimensionless).</field>
+      <field type="uint32_t" name="tx_dropped">Frames the modem refused or dropped (queue full, too long) since boot (a count, dimensionless).</field>
+      <field type="uint32_t" name="rx_frames">Coordination frames received and accepted since boot (a count, dimensionless).</field>
+      <field type="uint32_t" name="rx_rejected">Received frames dropped by the vehicle (bad CRC, foreign dialect, wrong length, own echo) since boot (a count, dimensionless).</field>
+      <field type="uint16_t" name="tx_queue_len">Frames waiting in the modem's transmit queue (a count, dimensionless).</field>
+    </message>
   </messages>
 </mavlink>

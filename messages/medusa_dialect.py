@@ -6345,6 +6345,7 @@ enums["MAV_COMPONENT"][251] = EnumEntry("MAV_COMPONENT_ENUM_END", """""")
 MAVLINK_MSG_ID_BAD_DATA = -1
 MAVLINK_MSG_ID_UNKNOWN = -2
 MAVLINK_MSG_ID_MEDUSA_COORD_STATE = 53000
+MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS = 53001
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6598,6 +6599,51 @@ class MAVLink_medusa_coord_state_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_medusa_coord_state_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_medusa_modem_status_message(MAVLink_message):
+    """
+    State of the vehicle's acoustic modem (its transmit queue and what
+    it sent, dropped, received and refused), for the ground station.
+    Sent on the ground link, not on the acoustic link.
+    """
+
+    id = MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS
+    msgname = "MEDUSA_MODEM_STATUS"
+    fieldnames = ["time_boot_ms", "tx_sent", "tx_dropped", "rx_frames", "rx_rejected", "tx_queue_len"]
+    ordered_fieldnames = ["time_boot_ms", "tx_sent", "tx_dropped", "rx_frames", "rx_rejected", "tx_queue_len"]
+    fieldtypes = ["uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint32_t", "uint16_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms"}
+    native_format = bytearray(b"<IIIIIH")
+    orders = [0, 1, 2, 3, 4, 5]
+    lengths = [1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0]
+    crc_extra = 25
+    unpacker = struct.Struct("<IIIIIH")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_boot_ms: int, tx_sent: int, tx_dropped: int, rx_frames: int, rx_rejected: int, tx_queue_len: int):
+        MAVLink_message.__init__(self, MAVLink_medusa_modem_status_message.id, MAVLink_medusa_modem_status_message.msgname)
+        self._fieldnames = MAVLink_medusa_modem_status_message.fieldnames
+        self._instance_field = MAVLink_medusa_modem_status_message.instance_field
+        self._instance_offset = MAVLink_medusa_modem_status_message.instance_offset
+        self.time_boot_ms = time_boot_ms
+        self.tx_sent = tx_sent
+        self.tx_dropped = tx_dropped
+        self.rx_frames = rx_frames
+        self.rx_rejected = rx_rejected
+        self.tx_queue_len = tx_queue_len
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.tx_sent, self.tx_dropped, self.rx_frames, self.rx_rejected, self.tx_queue_len), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_medusa_modem_status_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16674,6 +16720,7 @@ setattr(MAVLink_heartbeat_message, "name", mavlink_msg_deprecated_name_property(
 
 mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_MEDUSA_COORD_STATE: MAVLink_medusa_coord_state_message,
+    MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS: MAVLink_medusa_modem_status_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17307,6 +17354,38 @@ class MAVLink(object):
 
         """
         self.send(self.medusa_coord_state_encode(time_boot_ms, gamma), force_mavlink1=force_mavlink1)
+
+    def medusa_modem_status_encode(self, time_boot_ms: int, tx_sent: int, tx_dropped: int, rx_frames: int, rx_rejected: int, tx_queue_len: int) -> MAVLink_medusa_modem_status_message:
+        """
+        State of the vehicle's acoustic modem (its transmit queue and what it
+        sent, dropped, received and refused), for the ground station.
+        Sent on the ground link, not on the acoustic link.
+
+        time_boot_ms              : Timestamp (time since system boot; in SITL the shared simulated clock). [ms] (type:uint32_t)
+        tx_sent                   : Frames the modem has transmitted since boot (a count, dimensionless). (type:uint32_t)
+        tx_dropped                : Frames the modem refused or dropped (queue full, too long) since boot (a count, dimensionless). (type:uint32_t)
+        rx_frames                 : Coordination frames received and accepted since boot (a count, dimensionless). (type:uint32_t)
+        rx_rejected               : Received frames dropped by the vehicle (bad CRC, foreign dialect, wrong length, own echo) since boot (a count, dimensionless). (type:uint32_t)
+        tx_queue_len              : Frames waiting in the modem's transmit queue (a count, dimensionless). (type:uint16_t)
+
+        """
+        return MAVLink_medusa_modem_status_message(time_boot_ms, tx_sent, tx_dropped, rx_frames, rx_rejected, tx_queue_len)
+
+    def medusa_modem_status_send(self, time_boot_ms: int, tx_sent: int, tx_dropped: int, rx_frames: int, rx_rejected: int, tx_queue_len: int, force_mavlink1: bool = False) -> None:
+        """
+        State of the vehicle's acoustic modem (its transmit queue and what it
+        sent, dropped, received and refused), for the ground station.
+        Sent on the ground link, not on the acoustic link.
+
+        time_boot_ms              : Timestamp (time since system boot; in SITL the shared simulated clock). [ms] (type:uint32_t)
+        tx_sent                   : Frames the modem has transmitted since boot (a count, dimensionless). (type:uint32_t)
+        tx_dropped                : Frames the modem refused or dropped (queue full, too long) since boot (a count, dimensionless). (type:uint32_t)
+        rx_frames                 : Coordination frames received and accepted since boot (a count, dimensionless). (type:uint32_t)
+        rx_rejected               : Received frames dropped by the vehicle (bad CRC, foreign dialect, wrong length, own echo) since boot (a count, dimensionless). (type:uint32_t)
+        tx_queue_len              : Frames waiting in the modem's transmit queue (a count, dimensionless). (type:uint16_t)
+
+        """
+        self.send(self.medusa_modem_status_encode(time_boot_ms, tx_sent, tx_dropped, rx_frames, rx_rejected, tx_queue_len), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

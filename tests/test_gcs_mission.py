@@ -520,9 +520,9 @@ def test_status_once_prints_every_vehicle(capsys):
     rows = {line.split()[0]: line.split() for line in out.splitlines()[1:]}
     assert set(rows) == {"1", "2"}
     assert rows["2"][1] == "38.6936002" and rows["2"][3] == "3.00"
-    assert rows["1"][5] == "0.50" and rows["1"][6] == "4/12" and rows["1"][8] == "ARMED"
+    assert rows["1"][5] == "0.50" and rows["1"][6] == "4/12" and rows["1"][9] == "ARMED"
     assert rows["1"][7] == "-"  # the scripted vehicle sends no MEDUSA_COORD_STATE
-    assert rows["1"][9] == "ACTIVE" and rows["1"][10] == "ok"
+    assert rows["1"][10] == "ACTIVE" and rows["1"][11] == "ok"
 
 
 def test_status_once_with_signing_accepts_signed_telemetry_from_a_lagging_clock(capsys):
@@ -534,7 +534,7 @@ def test_status_once_with_signing_accepts_signed_telemetry_from_a_lagging_clock(
     finally:
         tx.close()
     assert rc == 0, err
-    assert out.splitlines()[1].split()[8] == "ARMED"
+    assert out.splitlines()[1].split()[9] == "ARMED"
 
 
 def test_status_once_names_silent_vehicles(capsys):

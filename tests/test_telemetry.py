@@ -35,7 +35,8 @@ def snap(**kw):
 def test_default_stream_rates_are_the_documented_ones():
     assert tm.DEFAULT_STREAM_RATES_HZ == {"HEARTBEAT": 1, "SYS_STATUS": 1, "ATTITUDE": 10,
                                           "LOCAL_POSITION_NED": 5, "GLOBAL_POSITION_INT": 5,
-                                          "MISSION_CURRENT": 1, "MEDUSA_COORD_STATE": 1}
+                                          "MISSION_CURRENT": 1, "MEDUSA_COORD_STATE": 1,
+                                          "MEDUSA_MODEM_STATUS": 1}
     for name in tm.DEFAULT_STREAM_RATES_HZ:
         assert hasattr(mav, f"MAVLINK_MSG_ID_{name}")
 

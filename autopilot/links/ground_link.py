@@ -83,6 +83,7 @@ class GroundLink:
             mav.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             mav.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
             mav.MAVLINK_MSG_ID_MEDUSA_COORD_STATE: self._coord_state,
+            mav.MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS: self._modem_status,
         }
 
     # ------------------------------------------------------------ scheduler
@@ -204,6 +205,13 @@ class GroundLink:
         v = self.vehicle
         gamma = v.s_m / v.path.length_m if v.path is not None else 0.0
         return mav.MAVLink_medusa_coord_state_message(self.t_us // (US_PER_S // MS_PER_S), gamma)
+
+    def _modem_status(self) -> Any:
+        link = self.vehicle.acoustic
+        st = link.modem_status
+        return mav.MAVLink_medusa_modem_status_message(
+            self.t_us // (US_PER_S // MS_PER_S), st.sent, st.dropped, link.rx_frames,
+            sum(link.rx_rejected.values()), st.queue_len)
 
     def _system_time(self) -> Any:
         # No wall clock on the vehicle: time_unix_usec 0 means "unknown" (common.xml).

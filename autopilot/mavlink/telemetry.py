@@ -58,6 +58,7 @@ DEFAULT_STREAM_RATES_HZ: dict[str, float] = {
     "GLOBAL_POSITION_INT": 5.0,
     "MISSION_CURRENT": 1.0,
     "MEDUSA_COORD_STATE": 1.0,   # the coordination state, for the ground station's view
+    "MEDUSA_MODEM_STATUS": 1.0,  # the acoustic modem's queue and counters
 }
 
 # Wire type limits (properties of C integer types, not MAVLink numbers).
