@@ -6,7 +6,7 @@ per vehicle, lockstep, speed-up "max"), then prints the real-time factor from th
 report.json and the peak resident memory (VmHWM) of the world and of the largest
 autopilot process.
 
-Usage: python -m tests.benchmarks.bench_fleet [--vehicles 1 3 10] [--duration-s 300]
+Usage: python -m tests.benchmarks.bench_fleet [--vehicles 1 3 10] [--duration-s 600]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 DEFAULT_FLEET_SIZES = (1, 3, 10)
-DEFAULT_DURATION_S = 300.0
+DEFAULT_DURATION_S = 600.0
 # Distinct from the demo's CAN ports so a benchmark can run beside a demo.
 BENCH_CAN_PORT_BASE = 46000
 # The demo's 3 m lateral spacing puts a 10-vehicle formation's outer vehicles beyond the
