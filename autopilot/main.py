@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     # The loopback bus carries simulated timestamps; SocketCAN stamps frames in the kernel.
-    bus_options = {"sim_time": True} if args.can_interface == "udp_loopback" else {}
+    bus_options = {"sim_time": True, "drop_own_in_kernel": True} if args.can_interface == "udp_loopback" else {}
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **bus_options)
     esc = EscLink(bus, params.get_int("CAN_NODE_ID"))
     acoustic = AcousticLink(args.vehicle_id)

@@ -171,7 +171,8 @@ class Fleet:
         sc = self.scenario
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.paths = plan_missions(sc, self.out_dir)
-        self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True) for vid in range(1, sc.vehicles + 1)]
+        self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True,
+                              drop_own_in_kernel=True) for vid in range(1, sc.vehicles + 1)]
         self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
                               [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m,
                               sc.coord_steady_after_s)

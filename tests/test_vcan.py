@@ -266,3 +266,26 @@ def test_header_layout_is_fixed_little_endian() -> None:
     packed = datagram(sender_id=1, seq=2, arbitration_id=3, data=b"", timestamp=1.0)
     assert packed[:4] == MAGIC and packed[4] == VERSION
     assert struct.unpack_from("<IId", packed, 6) == (1, 2, 1.0)
+
+
+def test_kernel_echo_filter_drops_only_our_own_frames(port: int) -> None:
+    a = can.Bus(interface="udp_loopback", channel=port, drop_own_in_kernel=True)
+    b = can.Bus(interface="udp_loopback", channel=port, drop_own_in_kernel=True)
+    raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_BROADCAST, 1)
+    try:
+        if not a.kernel_echo_filter:
+            pytest.skip("this kernel has no socket filters")
+        a.send(can.Message(arbitration_id=7, is_extended_id=True, timestamp=1.0))
+        b.send(can.Message(arbitration_id=8, is_extended_id=True, timestamp=1.0))
+        raw.sendto(b"\x00" * 5, ("127.255.255.255", port))  # too short to carry a sender id
+        got = a.recv_until(b.sender_id, 1, RECV_TIMEOUT_S)
+        assert [m.arbitration_id for m in got] == [8]       # b's frame, not our own
+        # loopback delivery happens inside sendto, so the garbage is queued by now and still
+        # reaches the parser, which counts it
+        assert a.drain() == [] and a.rx_rejected == 1
+        assert a.rx_count_from(a.sender_id) == 0
+    finally:
+        raw.close()
+        a.shutdown()
+        b.shutdown()

@@ -6,6 +6,7 @@ Writes: one datagram per frame sent, to the same address and port.
 Parameters: ``channel`` (the UDP port, int or numeric str), ``receive_own_messages``,
         ``rcvbuf_request_bytes``, ``sender_id`` (optional fixed id, default random),
         ``sim_time`` (timestamps are simulated time: zero is not replaced by host time),
+        ``drop_own_in_kernel`` (a socket filter discards our own echoes before they are read),
         plus python-can's usual ``can_filters``. Unknown python-can config keys are ignored.
 
 Every bus instance on a channel binds its own socket to the loopback broadcast address with
@@ -33,11 +34,13 @@ channel='vcan0'`` instead; nothing here depends on being the only backend.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import select
 import socket
 import struct
+import sys
 import threading
 import time
 from typing import Any, Optional
@@ -103,6 +106,51 @@ def _parse_port(channel: Any) -> int:
     return port
 
 
+# Classic BPF, as SO_ATTACH_FILTER takes it (linux/filter.h): op u16, jt u8, jf u8, k u32.
+_SO_ATTACH_FILTER = 26
+_BPF_INSN = struct.Struct("HBBI")
+_BPF_LD_W_ABS = 0x00 | 0x00 | 0x20
+_BPF_LD_W_LEN = 0x00 | 0x00 | 0x80
+_BPF_JEQ_K = 0x05 | 0x10 | 0x00
+_BPF_JGE_K = 0x05 | 0x30 | 0x00
+_BPF_RET_K = 0x06
+_BPF_ACCEPT = 0xFFFFFFFF
+_BPF_DROP = 0
+# A UDP socket's filter sees the datagram from its 8-byte UDP header on.
+_UDP_HEADER_BYTES = 8
+_SENDER_ID_OFFSET = _UDP_HEADER_BYTES + struct.calcsize("<4sBB")
+_U32_BYTES = 4
+
+
+def _drop_own_frames_in_kernel(sock: socket.socket, sender_id: int) -> bool:
+    """Attach a socket filter that drops datagrams carrying our own sender id.
+
+    Every frame a bus sends is broadcast back to it too; without this each one costs a
+    receive and a header parse only to be discarded (a third of the world's receives).
+    Datagrams too short to hold a sender id pass, so the parser still counts them as
+    malformed. Returns False, and the parser's own check is used, where the kernel has no
+    socket filters (not Linux) or refuses this one.
+    """
+    own_word = int.from_bytes(sender_id.to_bytes(_U32_BYTES, "little"), "big")  # BPF loads big-endian
+    program = b"".join((
+        _BPF_INSN.pack(_BPF_LD_W_LEN, 0, 0, 0),
+        _BPF_INSN.pack(_BPF_JGE_K, 0, 3, _SENDER_ID_OFFSET + _U32_BYTES),   # too short: accept
+        _BPF_INSN.pack(_BPF_LD_W_ABS, 0, 0, _SENDER_ID_OFFSET),
+        _BPF_INSN.pack(_BPF_JEQ_K, 0, 1, own_word),
+        _BPF_INSN.pack(_BPF_RET_K, 0, 0, _BPF_DROP),
+        _BPF_INSN.pack(_BPF_RET_K, 0, 0, _BPF_ACCEPT),
+    ))
+    if sys.platform != "linux":
+        return False
+    code = ctypes.create_string_buffer(program, len(program))
+    fprog = struct.pack("HL", len(program) // _BPF_INSN.size, ctypes.addressof(code))
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_ATTACH_FILTER, fprog)
+    except OSError:
+        return False
+    return True  # the kernel copies the program: `code` may go
+
+
 class LoopbackUdpBus(BusABC):
     """A CAN bus shared by every process on this host that opens the same channel (UDP port).
 
@@ -120,6 +168,7 @@ class LoopbackUdpBus(BusABC):
         sender_id: Optional[int] = None,
         fd: bool = False,
         sim_time: bool = False,
+        drop_own_in_kernel: bool = False,
         **kwargs: Any,
     ) -> None:
         port = _parse_port(channel)
@@ -160,6 +209,11 @@ class LoopbackUdpBus(BusABC):
             raise can.CanInitializationError(f"cannot open udp_loopback bus on port {port}: {exc}") from exc
         self._sock = sock
         self._open = True
+        #: whether the kernel drops our own frames before they reach us (see _drop_own_frames_in_kernel)
+        # Opt-in: it also hides our own echoes from recv_until(own id), which a caller may use
+        # to know that a broadcast has reached every socket.
+        self.kernel_echo_filter = (bool(drop_own_in_kernel) and not self.receive_own_messages
+                                   and _drop_own_frames_in_kernel(sock, self.sender_id))
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
     @staticmethod
