@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import io
-import socket
 import subprocess
 import sys
 import threading
-import zlib
 
 import can
 import pytest
@@ -15,34 +13,14 @@ import pytest
 from gcs_tools.candump import format_candump_line, run
 from messages import dronecan_codec as dc
 from sitl.vcan import LoopbackUdpBus
-from sitl.vcan.udp_bus import BROADCAST_ADDRESS
 
-PORT_LOW = 43000
-PORT_SPAN = 1000
+from .vcan_ports import port  # noqa: F401 (a fixture)
+
 RECV_TIMEOUT_S = 2.0
 THREAD_WAIT_S = 5.0
 RETRY_PERIOD_S = 0.01
 
 
-def pick_port(key: str) -> int:
-    """A port in 43000-43999 no socket holds, starting from a per-test offset."""
-    start = zlib.crc32(key.encode()) % PORT_SPAN
-    for i in range(PORT_SPAN):
-        port = PORT_LOW + (start + i) % PORT_SPAN
-        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            probe.bind((BROADCAST_ADDRESS, port))
-        except OSError:
-            continue
-        finally:
-            probe.close()
-        return port
-    raise RuntimeError("no free port in 43000-43999")
-
-
-@pytest.fixture
-def port(request: pytest.FixtureRequest) -> int:
-    return pick_port(request.node.nodeid)
 
 
 def vehicle_traffic() -> list[can.Message]:

@@ -7,9 +7,10 @@ import pytest
 from autopilot.mavlink.command_server import ACK_REPLAY_WINDOW_S, ARM_FORCE_MAGIC, COMMANDS, CommandServer
 from messages.dialect import load
 
+from .mavlink_wire import GCS_COMP, GCS_SYS, Wire
+
 mav = load()
 SYS, COMP = 2, 1
-GCS_SYS, GCS_COMP = 255, 190
 NAN = float("nan")
 
 
@@ -45,20 +46,6 @@ class RecordingTarget:
         return self._record("request_message", msg_id, tuple(params))
 
 
-class Wire:
-    def __init__(self):
-        self.gcs = mav.MAVLink(None, srcSystem=GCS_SYS, srcComponent=GCS_COMP)
-        self.vehicle = mav.MAVLink(None, srcSystem=SYS, srcComponent=COMP)
-
-    def to_vehicle(self, msg):
-        (parsed,) = self.vehicle.parse_buffer(msg.pack(self.gcs))
-        return parsed
-
-    def to_gcs(self, msgs):
-        out = []
-        for m in msgs:
-            out += self.gcs.parse_buffer(m.pack(self.vehicle)) or []
-        return out
 
 
 @pytest.fixture
@@ -73,7 +60,7 @@ def server(target):
 
 @pytest.fixture
 def wire():
-    return Wire()
+    return Wire(SYS, COMP)
 
 
 def long(command, *params, target=(SYS, COMP), confirmation=0):

@@ -15,33 +15,18 @@ from autopilot.mavlink.param_server import (
 from autopilot.params import PARAMETERS, ParamStore, read_param_file
 from messages.dialect import load
 
+from .mavlink_wire import GCS_COMP, GCS_SYS, Wire
+
 mav = load()
 SYS, COMP = 3, 1
-GCS_SYS, GCS_COMP = 255, 190
 N = len(PARAMETERS)
 
 
-class Wire:
-    """A GCS and a vehicle parser: every message really goes through pack/parse."""
-
-    def __init__(self):
-        self.gcs = mav.MAVLink(None, srcSystem=GCS_SYS, srcComponent=GCS_COMP)
-        self.vehicle = mav.MAVLink(None, srcSystem=SYS, srcComponent=COMP)
-
-    def to_vehicle(self, msg):
-        (parsed,) = self.vehicle.parse_buffer(msg.pack(self.gcs))
-        return parsed
-
-    def to_gcs(self, msgs):
-        out = []
-        for m in msgs:
-            out += self.gcs.parse_buffer(m.pack(self.vehicle)) or []
-        return out
 
 
 @pytest.fixture
 def wire():
-    return Wire()
+    return Wire(SYS, COMP)
 
 
 @pytest.fixture

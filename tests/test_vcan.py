@@ -6,16 +6,15 @@ import math
 import socket
 import struct
 import time
-import zlib
 
 import can
 import pytest
 
 from sitl.vcan import LoopbackUdpBus
+
+from .vcan_ports import port  # noqa: F401 (a fixture)
 from sitl.vcan.udp_bus import BROADCAST_ADDRESS, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, HEADER, MAGIC, VERSION
 
-PORT_LOW = 43000
-PORT_SPAN = 1000
 BURST_FRAMES = 5000
 # Kernel memory charged per queued small datagram on loopback is well under this.
 KERNEL_BYTES_PER_DATAGRAM = 1024
@@ -23,25 +22,6 @@ RECV_TIMEOUT_S = 2.0
 SHORT_TIMEOUT_S = 0.05
 
 
-def pick_port(key: str) -> int:
-    """A port in 43000-43999 no socket holds, starting from a per-test offset."""
-    start = zlib.crc32(key.encode()) % PORT_SPAN
-    for i in range(PORT_SPAN):
-        port = PORT_LOW + (start + i) % PORT_SPAN
-        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            probe.bind((BROADCAST_ADDRESS, port))
-        except OSError:
-            continue
-        finally:
-            probe.close()
-        return port
-    raise RuntimeError("no free port in 43000-43999")
-
-
-@pytest.fixture
-def port(request: pytest.FixtureRequest) -> int:
-    return pick_port(request.node.nodeid)
 
 
 @pytest.fixture
