@@ -138,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     esc = EscLink(bus, params.get_int("CAN_NODE_ID"))
     acoustic = AcousticLink(args.vehicle_id)
     coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
-    vehicle = Vehicle(params, esc, None, acoustic, coop_log)
+    vehicle = Vehicle(params, esc, acoustic, coop_log)
     ground = None
     try:
         if not args.no_mavlink:

@@ -16,7 +16,7 @@ from typing import TextIO
 
 from autopilot.control import allocation, inner_loops, path_following
 from autopilot.control.vehicle_model import ThrusterCalibration, ThrusterGeometry, VehicleModel
-from autopilot.coop.session import CoopCommand as CoopStart
+from autopilot.coop.session import CoopCommand
 from autopilot.coop.session import CoopSession
 from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.esc_link import EscLink
@@ -39,7 +39,7 @@ class ControlOutput:
 
 
 class Vehicle:
-    def __init__(self, params: ParamStore, esc: EscLink, mission: Mission | None,
+    def __init__(self, params: ParamStore, esc: EscLink,
                  acoustic: AcousticLink | None = None, coop_log: TextIO | None = None) -> None:
         self.params = params
         self.esc = esc
@@ -63,7 +63,7 @@ class Vehicle:
         self.readings_rejected = 0
         self.armed = False
         self.paused = False
-        self.coop: CoopStart | None = None
+        self.coop: CoopCommand | None = None
         self.speed_ref_m_s = self.speed_m_s
         # Item seq of each path waypoint (item 0 is home) and the arc length where it is passed.
         self.waypoint_seqs: list[int] = []
@@ -74,11 +74,6 @@ class Vehicle:
         #: (MAV_SEVERITY, text) events for STATUSTEXT
         self.events: list[tuple[int, str]] = []
         self.t_s = 0.0
-        if mission is not None:
-            self.load_mission(mission)
-            if params.get_int("MIS_AUTOSTART"):
-                self.armed = True
-                self.start_mission()
 
     # ------------------------------------------------------------ mission
     def load_mission(self, mission: Mission, waypoint_seqs: list[int] | None = None) -> None:
@@ -123,7 +118,7 @@ class Vehicle:
         self.mission_state = ls.MISSION_ACTIVE
         self.events.append((SEVERITY_INFO, f"mission started at item {max(first_seq, 1)}"))
 
-    def start_cooperative(self, coop: CoopStart) -> None:
+    def start_cooperative(self, coop: CoopCommand) -> None:
         """Arm the cooperative start: the mission runs from the start at ``coop.start_time_s``
         with its speed set by the coordination law (ValueError for parameters it refuses)."""
         if self.path is None:
@@ -195,8 +190,7 @@ class Vehicle:
         if self.coop is not None and self.mission_state == ls.MISSION_IDLE and t_s >= self.coop.start_time_s:
             self.mission_state = ls.MISSION_ACTIVE
             self.events.append((SEVERITY_INFO, "cooperative mission running"))
-        if (not self.armed or self.paused or self.mission_state != ls.MISSION_ACTIVE
-                or self.path is None or not est.valid):
+        if not self.mission_running() or self.path is None or not est.valid:
             self._idle()
             return
         path = self.path
@@ -228,10 +222,13 @@ class Vehicle:
         torque_N_m = self.yaw.update(pf.yaw_rate_ref_rad_s, est.r_rad_s, est.u_m_s, dt_s)
         self._allocate(force_N, torque_N_m)
 
+    def mission_running(self) -> bool:
+        """Armed, started and not paused: the state in which the tasks steer and talk."""
+        return self.armed and not self.paused and self.mission_state == ls.MISSION_ACTIVE
+
     def etc_check_task(self, t_s: float, dt_s: float) -> None:
         """Event-triggered communication: broadcast gamma when the trigger function is >= 0."""
-        if (self.coop_session is not None and self.coop is not None and self.armed and not self.paused
-                and self.mission_state == ls.MISSION_ACTIVE):
+        if self.coop_session is not None and self.coop is not None and self.mission_running():
             self.coop_session.check_trigger(t_s)
 
     def esc_command_task(self, t_s: float, dt_s: float) -> None:

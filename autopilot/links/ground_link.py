@@ -34,7 +34,8 @@ from autopilot.mission.path import build_path
 from autopilot.mission.wpl import MissionItem, mission_from_items, waypoint_seqs
 from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
-from autopilot.vehicle import CoopStart, Vehicle
+from autopilot.coop.session import CoopCommand
+from autopilot.vehicle import Vehicle
 from messages import lockstep as ls
 from messages.dialect import load
 
@@ -296,7 +297,7 @@ class GroundLink:
                             f"cooperative start denied: start time {start_s:.2f} s is in the past (now {now_s:.2f} s)")
             return mav.MAV_RESULT_DENIED
         try:
-            v.start_cooperative(CoopStart(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz))
+            v.start_cooperative(CoopCommand(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz))
         except ValueError as exc:
             self.statustext(mav.MAV_SEVERITY_WARNING, f"cooperative start denied: {exc}")
             return mav.MAV_RESULT_DENIED
