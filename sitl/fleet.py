@@ -44,8 +44,8 @@ from sitl.ground_setup import GroundSetup
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.run_log import RunLog
 from sitl.acoustic.network import AcousticNetwork
-from sitl.scenario import Scenario, load_scenario, parse_comms, parse_speedup
-from sitl.world import RNG_ACOUSTIC, US_PER_S, AutopilotEndpoint, World
+from sitl.scenario import Scenario, load_scenario, parse_speedup
+from sitl.world import US_PER_S, AutopilotEndpoint, World
 
 LOOPBACK = "127.0.0.1"
 CAN_INTERFACE = "udp_loopback"
@@ -176,12 +176,9 @@ class Fleet:
         self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
                               [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m,
                               sc.coord_steady_after_s)
-        self.acoustic = AcousticNetwork(sc.vehicles, sc.acoustic, sc.modem,
-                                        np.random.default_rng([sc.seed, RNG_ACOUSTIC]),
-                                        ideal=parse_comms(sc.comms)[0] == "continuous",
-                                        log_path=self.out_dir / "acoustic.csv")
         self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log,
-                           acoustic=self.acoustic)
+                           acoustic_log_path=self.out_dir / "acoustic.csv")
+        self.acoustic = self.world.acoustic
         self.server = socket.create_server((LOOPBACK, 0))
         port = self.server.getsockname()[1]
         self.say(f"fleet: world lockstep server on tcp {LOOPBACK}:{port}, physics {sc.physics_rate_hz:g} Hz, "

@@ -37,6 +37,7 @@ import logging
 import socket
 import subprocess
 from dataclasses import dataclass, field
+from pathlib import Path as FsPath
 from typing import Callable
 
 import can
@@ -110,7 +111,7 @@ class World:
         thruster_params: ThrusterParams = ThrusterParams(),
         model_params: medusa.MedusaParams = medusa.MedusaParams(),
         run_log=None,
-        acoustic: AcousticNetwork | None = None,
+        acoustic_log_path: FsPath | None = None,
     ) -> None:
         n = scenario.vehicles
         if initial_states.shape != (n, 6):
@@ -145,11 +146,10 @@ class World:
         ]
         self.autopilots: dict[int, AutopilotEndpoint] = {}
         self.run_log = run_log
-        if acoustic is None:
-            acoustic = AcousticNetwork(n, scenario.acoustic, scenario.modem,
-                                       np.random.default_rng([scenario.seed, RNG_ACOUSTIC]),
-                                       ideal=parse_comms(scenario.comms)[0] == "continuous")
-        self.acoustic = acoustic
+        self.acoustic = AcousticNetwork(n, scenario.acoustic, scenario.modem,
+                                        np.random.default_rng([scenario.seed, RNG_ACOUSTIC]),
+                                        ideal=parse_comms(scenario.comms)[0] == "continuous",
+                                        log_path=acoustic_log_path)
         self._log_period_us = round(US_PER_S / scenario.log_rate_hz)
         self._next_log_us = 0
         self._kills = sorted((round(f.kill_at_s * US_PER_S), f.vehicle) for f in scenario.faults)
