@@ -235,7 +235,7 @@ class Vehicle:
         self.esc.send_raw_command(list(self.output.raw), t_s)
 
     def esc_monitor_task(self, t_s: float, dt_s: float) -> None:
-        # Placeholder for health reporting over MAVLink; it keeps the age of each ESC's status.
+        # ESCs silent for longer than ESC_STATUS_TMO_S: SYS_STATUS and HEARTBEAT report them (CRITICAL).
         self.esc_lost = [
             k for k in range(2)
             if k not in self.esc.esc or t_s - self.esc.esc[k].t_s > self.params["ESC_STATUS_TMO_S"]
