@@ -74,6 +74,8 @@ class Vehicle:
         #: (MAV_SEVERITY, text) events for STATUSTEXT
         self.events: list[tuple[int, str]] = []
         self.t_s = 0.0
+        #: indexes of the ESCs whose status is overdue (esc_monitor_task)
+        self.esc_lost: list[int] = []
 
     # ------------------------------------------------------------ mission
     def load_mission(self, mission: Mission, waypoint_seqs: list[int] | None = None) -> None:

@@ -163,7 +163,7 @@ class GroundLink:
         esc = list(v.esc.esc.values())
         armed = v.armed
         active = v.mission_state == ls.MISSION_ACTIVE and not v.paused
-        escs_lost = bool(getattr(v, "esc_lost", []))
+        escs_lost = bool(v.esc_lost)
         return telemetry.VehicleSnapshot(
             time_boot_ms=self.t_us // (US_PER_S // MS_PER_S),
             armed=armed,
