@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 from typing import TextIO
 
+from autopilot import law_config
 from autopilot.control import allocation, inner_loops, path_following
 from autopilot.control.vehicle_model import ThrusterCalibration, ThrusterGeometry, VehicleModel
 from autopilot.coop.session import CoopCommand
@@ -50,8 +51,8 @@ class Vehicle:
         self.calibration = ThrusterCalibration()
         self.geometry = ThrusterGeometry()
         self.nav = NavFilter(NavFilterParams())
-        self.surge = inner_loops.SurgeSpeedPI(self._surge_gains(), self.model)
-        self.yaw = self._make_yaw_controller()
+        self.surge = inner_loops.SurgeSpeedPI(law_config.surge_gains(self.params), self.model)
+        self.yaw = law_config.yaw_rate_controller(self.params, self.model)
         self.output = ControlOutput()
         self.path: Path | None = None
         self.speed_m_s = params["MIS_SPEED_M_S"]
@@ -203,7 +204,7 @@ class Vehicle:
         if ground_speed < self.params["PF_MIN_GSPD_M_S"]:
             # Course over ground is meaningless when barely moving: steer on heading.
             course, ground_speed = est.psi_rad, max(est.u_m_s, 0.0)
-        pf = path_following.update(est.north_m, est.east_m, course, ground_speed, path, self.s_m, self._lapierre_gains())
+        pf = path_following.update(est.north_m, est.east_m, course, ground_speed, path, self.s_m, law_config.lapierre_gains(self.params))
         self.s_m = min(path.length_m, max(0.0, self.s_m + pf.s_dot_m_s * dt_s))
         self.cross_track_m = pf.y1_m
         complete = self.s_m >= path.length_m - self.params["MIS_END_TOL_M"]
@@ -219,6 +220,8 @@ class Vehicle:
         speed_ref_m_s = self.speed_m_s
         if self.coop is not None and self.coop_session is not None:
             speed_ref_m_s = self.coop_session.speed_reference(t_s, self.s_m)
+        lo_m_s, hi_m_s = law_config.speed_reference_limits_m_s(self.params)
+        speed_ref_m_s = min(hi_m_s, max(lo_m_s, speed_ref_m_s))
         self.speed_ref_m_s = speed_ref_m_s
         force_N = self.surge.update(speed_ref_m_s, est.u_m_s, dt_s)
         torque_N_m = self.yaw.update(pf.yaw_rate_ref_rad_s, est.r_rad_s, est.u_m_s, dt_s)
@@ -246,9 +249,9 @@ class Vehicle:
     def on_param_changed(self, name: str) -> None:
         """A parameter was set over MAVLink: rebuild what was derived from it at start."""
         if name.startswith("SPD_"):
-            self.surge = inner_loops.SurgeSpeedPI(self._surge_gains(), self.model)
+            self.surge = inner_loops.SurgeSpeedPI(law_config.surge_gains(self.params), self.model)
         elif name.startswith("YAW_"):
-            self.yaw = self._make_yaw_controller()
+            self.yaw = law_config.yaw_rate_controller(self.params, self.model)
 
     # ----------------------------------------------------------- helpers
     def belief(self) -> ls.Belief:
@@ -276,22 +279,6 @@ class Vehicle:
             allocation.percent_to_raw(allocation.thrust_to_percent(stbd_N, self.calibration)),
         )
         self.output = ControlOutput(force_N, torque_N_m, raw)
-
-    def _surge_gains(self) -> inner_loops.SurgePiGains:
-        p = self.params
-        return inner_loops.SurgePiGains(kp_N_s_m=p["SPD_KP"], ki_N_m=p["SPD_KI"], output_limit_N=p["SPD_FMAX_N"])
-
-    def _make_yaw_controller(self) -> inner_loops.YawRateLqr:
-        p = self.params
-        weights = inner_loops.YawLqrWeights(sway_s2_m2=p["YAW_Q_V"], yaw_rate_s2_rad2=p["YAW_Q_R"],
-                                            integral_1_rad2=p["YAW_Q_INT"], torque_1_N2_m2=p["YAW_R_N"])
-        gains = inner_loops.design_yaw_rate_lqr(self.model, p["YAW_CRUISE_M_S"], weights)
-        return inner_loops.YawRateLqr(gains, self.model, output_limit_N_m=p["YAW_TMAX_NM"])
-
-    def _lapierre_gains(self) -> path_following.LapierreGains:
-        p = self.params
-        return path_following.LapierreGains(k1=p["PF_K1"], k2=p["PF_K2"], k3=p["PF_K3"],
-                                            theta_a_rad=p["PF_THETA_A_RAD"], k_delta=p["PF_K_DELTA"])
 
 
 def waypoint_arc_lengths_m(path: Path, waypoints_ne_m: list[tuple[float, float]]) -> list[float]:

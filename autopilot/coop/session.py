@@ -19,8 +19,9 @@ import math
 from dataclasses import dataclass
 from typing import TextIO
 
-from autopilot.coop.coordination import CommGraph, CoordinationParams, Coordinator
-from autopilot.coop.triggers import StateTrigger, TimeTrigger, trigger_for_mode
+from autopilot import law_config
+from autopilot.coop.coordination import CommGraph, Coordinator
+from autopilot.coop.triggers import trigger_for_mode
 from autopilot.links.acoustic_link import AcousticLink, CoordSample
 from autopilot.params import ParamStore
 from messages.dialect import load
@@ -63,9 +64,7 @@ class CoopSession:
             # The command's "derive it" value: this vehicle's own cruise over its own path.
             # A fleet should send one common u_L (vehicles' paths differ in length).
             u_L = cruise_speed_m_s / path_length_m
-        coord_params = CoordinationParams.from_ratio(
-            u_L, params["COOP_KXI_RATIO"], k_gamma=params["COOP_K_GAMMA"],
-            use_mean=bool(params.get_int("COOP_USE_MEAN")), delay_compensation=bool(params.get_int("COOP_DELAY_COMP")))
+        coord_params = law_config.coordination_params(params, u_L, path_length_m)
         neighbours = neighbours_from_mask(vehicle_id, params.get_int("COOP_NBR_MASK"), fleet_size_hint)
         # This vehicle knows only its own links: a star around it is the graph it can check.
         graph = CommGraph.from_edges([(vehicle_id, j) for j in neighbours], ids=[vehicle_id, *neighbours])
@@ -76,8 +75,8 @@ class CoopSession:
         trigger = trigger_for_mode(
             command.comms_mode, command.start_time_s, periodic_rate_hz=command.periodic_rate_hz,
             n_neighbours=len(neighbours), min_inter_event_s=params["ETC_MIN_GAP_S"] if event_triggered else 0.0,
-            time_template=TimeTrigger(c1=params["ETC_C1"], c2=params["ETC_C2"], alpha_per_s=params["ETC_ALPHA"]),
-            state_template=StateTrigger(theta_i=params["ETC_THETA"], sigma=params["ETC_SIGMA"], eps0=params["ETC_EPS0"]))
+            time_template=law_config.time_trigger_template(params, path_length_m),
+            state_template=law_config.state_trigger_template(params, path_length_m))
         self.command = command
         self.u_L_per_s = u_L
         self.path_length_m = path_length_m

@@ -1,0 +1,57 @@
+"""Each control law's configuration, built from the parameter registry: the one bridge.
+
+The laws (`autopilot.control.*`, `autopilot.coop.*`) are pure and take their gains as
+arguments; `autopilot.params` is the only place a default lives. This module is the only
+place that reads parameters into a law's gains, so a test can hold every law's
+configuration against the registry's declared values.
+
+Reads: a `ParamStore`. Writes: nothing; returns gain and trigger objects.
+"""
+
+from __future__ import annotations
+
+import math
+
+from autopilot.control import inner_loops, path_following
+from autopilot.control.vehicle_model import VehicleModel
+from autopilot.coop.coordination import CoordinationParams
+from autopilot.coop.triggers import StateTrigger, TimeTrigger
+from autopilot.params import ParamStore
+
+
+def surge_gains(p: ParamStore) -> inner_loops.SurgePiGains:
+    return inner_loops.SurgePiGains(kp_N_s_m=p["SPD_KP"], ki_N_m=p["SPD_KI"], output_limit_N=p["SPD_FMAX_N"])
+
+
+def yaw_rate_controller(p: ParamStore, model: VehicleModel) -> inner_loops.YawRateLqr:
+    weights = inner_loops.YawLqrWeights(sway_s2_m2=p["YAW_Q_V"], yaw_rate_s2_rad2=p["YAW_Q_R"],
+                                        integral_1_rad2=p["YAW_Q_INT"], torque_1_N2_m2=p["YAW_R_N"])
+    gains = inner_loops.design_yaw_rate_lqr(model, p["YAW_CRUISE_M_S"], weights)
+    return inner_loops.YawRateLqr(gains, model, output_limit_N_m=p["YAW_TMAX_NM"])
+
+
+def lapierre_gains(p: ParamStore) -> path_following.LapierreGains:
+    return path_following.LapierreGains(k1=p["PF_K1"], k2=p["PF_K2"], k3=p["PF_K3"],
+                                        theta_a_rad=p["PF_THETA_A_RAD"], k_delta=p["PF_K_DELTA"])
+
+
+def speed_reference_limits_m_s(p: ParamStore) -> tuple[float, float]:
+    """(min, max) surge speed reference the guidance may hand the surge loop, m/s."""
+    return 0.0, math.inf
+
+
+def coordination_params(p: ParamStore, u_L_per_s: float, path_length_m: float) -> CoordinationParams:
+    """The speed law's parameters for a path of ``path_length_m`` at formation speed u_L (1/s)."""
+    return CoordinationParams.from_ratio(
+        u_L_per_s, p["COOP_KXI_RATIO"], k_gamma=p["COOP_K_GAMMA"],
+        use_mean=bool(p.get_int("COOP_USE_MEAN")), delay_compensation=bool(p.get_int("COOP_DELAY_COMP")))
+
+
+def time_trigger_template(p: ParamStore, path_length_m: float) -> TimeTrigger:
+    """Eq. 14's threshold for a path of ``path_length_m`` (start and guards set by the session)."""
+    return TimeTrigger(c1=p["ETC_C1"], c2=p["ETC_C2"], alpha_per_s=p["ETC_ALPHA"])
+
+
+def state_trigger_template(p: ParamStore, path_length_m: float) -> StateTrigger:
+    """Eq. 15's constants for a path of ``path_length_m`` (sigma_i set from the neighbours)."""
+    return StateTrigger(theta_i=p["ETC_THETA"], sigma=p["ETC_SIGMA"], eps0=p["ETC_EPS0"])
