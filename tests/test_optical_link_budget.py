@@ -58,8 +58,7 @@ def test_misalignment_shape_is_cos_m_for_the_transmitter_and_cos_for_the_receive
         phi = math.radians(deg)
         assert lb.received_power_W(1.5, phi, 0.0, p) == pytest.approx(p0 * math.cos(phi) ** m,
                                                                       rel=1e-12)
-    for deg in np.linspace(-9.9, 9.9, 15):
-        psi = math.radians(deg)
+    for psi in np.linspace(-0.99, 0.99, 15) * p.rx_fov_half_angle_rad:
         assert lb.received_power_W(1.5, 0.0, psi, p) == pytest.approx(p0 * math.cos(psi), rel=1e-12)
     # The shape does not depend on the range.
     phi = math.radians(7.0)

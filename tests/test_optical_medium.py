@@ -129,7 +129,7 @@ def test_geometry_of_the_deciding_step_is_used() -> None:
 
 def test_received_power_reports_the_partner_and_sums_all_light() -> None:
     medium = make(n=3)
-    positions = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.1]])
+    positions = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 0.05]])
     axes = np.array([0.0, math.pi, math.pi])
     medium.advance(0, positions, axes)
     from_1 = medium.power_from_W(0, 1)

@@ -34,8 +34,8 @@ the same depth:
 
 Calibration of the defaults (the modem the paper cites has no datasheet): a 10 degree LED
 (m = 45.3) behind 0.8-efficient optics, coastal water (c = 0.305 1/m), a 1 mm^2 PIN
-photodiode (0.25 A/W) behind a 0.7-efficient window and filter with a 10 degree field of
-view, 1 kOhm load, 3 dB amplifier, 1 Mbit/s. These make the receiver thermal-noise limited
+photodiode (0.25 A/W) behind a 0.7-efficient window and filter with a 6 degree field of
+view (half angle), 1 kOhm load, 3 dB amplifier, 1 Mbit/s. These make the receiver thermal-noise limited
 with a sensitivity of -36.6 dBm for BER 1e-6. The LED power is not a free number: it is
 DERIVED (``calibrated_led_power_W``) so that the boresight BER at ``calibration_range_m``
 = 2 m (the paper's range) is exactly ``calibration_ber`` = 1e-6, i.e. a 280-byte frame
@@ -103,7 +103,12 @@ DEFAULT_TX_OPTICS_EFFICIENCY = 0.8      # collimating lens and window
 DEFAULT_RX_OPTICS_EFFICIENCY = 0.7      # window and blue-green filter
 DEFAULT_WATER = WaterType.COASTAL       # MEDUSA's trials are coastal
 DEFAULT_RX_APERTURE_M2 = 1e-6           # a 1 mm^2 PIN photodiode, no concentrator
-DEFAULT_RX_FOV_HALF_ANGLE_RAD = math.radians(10.0)
+#: Narrower than the LED's beam on purpose: the receiver's own pointing shows in its power
+#: only through the FOV cut (cos(psi) is nearly flat), so a head that sees its partner's
+#: light knows it points within the FOV; with a FOV inside the usable transmitter cone at
+#: the working range (+-9 deg at 1.5 m), that head's light then reaches its partner too,
+#: which lets the pair's sweeps (autopilot.control.alignment) converge.
+DEFAULT_RX_FOV_HALF_ANGLE_RAD = math.radians(6.0)
 DEFAULT_RESPONSIVITY_A_W = 0.25         # silicon PIN at 450-480 nm
 DEFAULT_BACKGROUND_CURRENT_A = 1e-7     # daylight through the filter at a few metres depth
 DEFAULT_DARK_CURRENT_A = 1e-9
