@@ -85,6 +85,18 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("ETC_THETA", "", 0.5, 1e-3, 0.999, "State trigger (eq. 15): theta_i"),
     P("ETC_SIGMA", "", 0.25, 1e-6, 100.0, "State trigger (eq. 15): sigma"),
     P("ETC_EPS0", "", 1e-6, 1e-12, 1.0, "State trigger (eq. 15): floor eps0 of the threshold on |e|^2"),
+    # --- optical beam alignment on the modem's pan axis (paper section 4) ----------
+    P("OPT_PAN_RATE_HZ", "Hz", 10, 1, 50, "Rate of the beam alignment law and of the pan axis actuator command"),
+    P("OPT_PAN_MAX_DEG", "deg", 170.0, 10.0, 180.0, "Pan axis travel: commands are clamped to +-this angle from the bow"),
+    P("OPT_SWP_F_HZ", "Hz", 0.2, 0.01, 2.0,
+      "Refined alignment (eq. 21): slower sweep frequency f_sigma; the lower system id of a pair sweeps at 2x"),
+    P("OPT_SWP_A0_DEG", "deg", 3.0, 0.1, 45.0, "Refined alignment: first sweep amplitude A"),
+    P("OPT_SWP_AMAX_DEG", "deg", 20.0, 0.1, 90.0,
+      "Refined alignment: largest sweep amplitude (the pan servo must slew 4 pi f_sigma A_max)"),
+    P("OPT_SWP_GROWTH", "", 2.0, 1.0, 10.0, "Refined alignment: A is multiplied by this after two slow periods without lock"),
+    P("OPT_LOCK_DBM", "dBm", -36.0, -90.0, 10.0,
+      "Received optical power at or above which the beams count as aligned (just above the modem's sensitivity)"),
+    P("OPT_UNLOCK_S", "s", 3.0, 0.0, 60.0, "Time the received power must stay below OPT_LOCK_DBM before the sweep restarts"),
 )
 del P
 
