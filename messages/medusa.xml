@@ -30,6 +30,21 @@
         <description>Event-triggered: send when the local estimation error reaches a threshold that depends on the estimated disagreement with the neighbours.</description>
       </entry>
     </enum>
+    <enum name="MEDUSA_ALIGN_STATE">
+      <description>Phase of the optical beam alignment of a vehicle's optical modem head (paper section 4).</description>
+      <entry value="0" name="MEDUSA_ALIGN_STATE_IDLE">
+        <description>No optical partner is scheduled: the head is parked.</description>
+      </entry>
+      <entry value="1" name="MEDUSA_ALIGN_STATE_ROUGH">
+        <description>Rough alignment (eqs. 16-20): the head points at the partner's position estimated from its path and its estimated gamma.</description>
+      </entry>
+      <entry value="2" name="MEDUSA_ALIGN_STATE_SWEEPING">
+        <description>Refined alignment (eq. 21): a sinusoidal sweep around the rough angle, searching for received power above the lock threshold.</description>
+      </entry>
+      <entry value="3" name="MEDUSA_ALIGN_STATE_LOCKED">
+        <description>Locked: the offset that gave power above the threshold is held on top of the rough angle.</description>
+      </entry>
+    </enum>
     <enum name="MAV_CMD">
       <!-- 53000-53099: MEDUSA commands (collide with nothing in common.xml or ardupilotmega.xml) -->
       <entry value="53000" name="MAV_CMD_MEDUSA_COOP_START" hasLocation="false" isDestination="false">
@@ -58,6 +73,17 @@
       <field type="uint32_t" name="rx_frames">Coordination frames received and accepted since boot (a count, dimensionless).</field>
       <field type="uint32_t" name="rx_rejected">Received frames dropped by the vehicle (bad CRC, foreign dialect, wrong length, own echo) since boot (a count, dimensionless).</field>
       <field type="uint16_t" name="tx_queue_len">Frames waiting in the modem's transmit queue (a count, dimensionless).</field>
+    </message>
+    <message id="53002" name="MEDUSA_OPTICAL_STATUS">
+      <description>State of the vehicle's optical modem and its beam alignment towards its current optical partner, for the ground station. Sent on the ground link, not on the optical link.</description>
+      <field type="uint32_t" name="time_boot_ms" units="ms">Timestamp (time since system boot; in SITL the shared simulated clock).</field>
+      <field type="float" name="pan_angle" units="rad">Pan axis angle of the optical head relative to the hull's bow, as reported by the pan actuator (positive to starboard).</field>
+      <field type="float" name="rx_power" units="dBm">Optical power the photodiode front end receives (NaN before the first report).</field>
+      <field type="uint32_t" name="bytes_rx" units="bytes">Bulk-data bytes received and verified over the optical link since boot.</field>
+      <field type="uint32_t" name="bytes_tx" units="bytes">Bulk-data bytes served to optical partners since boot.</field>
+      <field type="uint8_t" name="partner">System id of the current optical partner (an id, dimensionless); 0 when none is scheduled.</field>
+      <field type="uint8_t" name="align_state" enum="MEDUSA_ALIGN_STATE">Phase of the beam alignment (an enum, dimensionless).</field>
+      <field type="uint8_t" name="link_up">1 when frames from the partner decode over the optical link, else 0 (a flag, dimensionless).</field>
     </message>
   </messages>
 </mavlink>

@@ -373,6 +373,20 @@ enums["MEDUSA_COMMS_MODE"][3] = EnumEntry("MEDUSA_COMMS_MODE_STATE_TRIGGERED", "
 MEDUSA_COMMS_MODE_ENUM_END = 4
 enums["MEDUSA_COMMS_MODE"][4] = EnumEntry("MEDUSA_COMMS_MODE_ENUM_END", """""")
 
+# MEDUSA_ALIGN_STATE
+enums["MEDUSA_ALIGN_STATE"] = Enum()
+enums["MEDUSA_ALIGN_STATE"].bitmask = False
+MEDUSA_ALIGN_STATE_IDLE = 0
+enums["MEDUSA_ALIGN_STATE"][0] = EnumEntry("MEDUSA_ALIGN_STATE_IDLE", """No optical partner is scheduled: the head is parked.""")
+MEDUSA_ALIGN_STATE_ROUGH = 1
+enums["MEDUSA_ALIGN_STATE"][1] = EnumEntry("MEDUSA_ALIGN_STATE_ROUGH", """Rough alignment (eqs. 16-20): the head points at the partner's position estimated from its path and its estimated gamma.""")
+MEDUSA_ALIGN_STATE_SWEEPING = 2
+enums["MEDUSA_ALIGN_STATE"][2] = EnumEntry("MEDUSA_ALIGN_STATE_SWEEPING", """Refined alignment (eq. 21): a sinusoidal sweep around the rough angle, searching for received power above the lock threshold.""")
+MEDUSA_ALIGN_STATE_LOCKED = 3
+enums["MEDUSA_ALIGN_STATE"][3] = EnumEntry("MEDUSA_ALIGN_STATE_LOCKED", """Locked: the offset that gave power above the threshold is held on top of the rough angle.""")
+MEDUSA_ALIGN_STATE_ENUM_END = 4
+enums["MEDUSA_ALIGN_STATE"][4] = EnumEntry("MEDUSA_ALIGN_STATE_ENUM_END", """""")
+
 # MAV_CMD
 enums["MAV_CMD"] = Enum()
 enums["MAV_CMD"].bitmask = False
@@ -6346,6 +6360,7 @@ MAVLINK_MSG_ID_BAD_DATA = -1
 MAVLINK_MSG_ID_UNKNOWN = -2
 MAVLINK_MSG_ID_MEDUSA_COORD_STATE = 53000
 MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS = 53001
+MAVLINK_MSG_ID_MEDUSA_OPTICAL_STATUS = 53002
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6644,6 +6659,53 @@ class MAVLink_medusa_modem_status_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_medusa_modem_status_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_medusa_optical_status_message(MAVLink_message):
+    """
+    State of the vehicle's optical modem and its beam alignment
+    towards its current optical partner, for the ground station. Sent
+    on the ground link, not on the optical link.
+    """
+
+    id = MAVLINK_MSG_ID_MEDUSA_OPTICAL_STATUS
+    msgname = "MEDUSA_OPTICAL_STATUS"
+    fieldnames = ["time_boot_ms", "pan_angle", "rx_power", "bytes_rx", "bytes_tx", "partner", "align_state", "link_up"]
+    ordered_fieldnames = ["time_boot_ms", "pan_angle", "rx_power", "bytes_rx", "bytes_tx", "partner", "align_state", "link_up"]
+    fieldtypes = ["uint32_t", "float", "float", "uint32_t", "uint32_t", "uint8_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {"align_state": "MEDUSA_ALIGN_STATE"}
+    fieldunits_by_name: Dict[str, str] = {"time_boot_ms": "ms", "pan_angle": "rad", "rx_power": "dBm", "bytes_rx": "bytes", "bytes_tx": "bytes"}
+    native_format = bytearray(b"<IffIIBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 0
+    unpacker = struct.Struct("<IffIIBBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_boot_ms: int, pan_angle: float, rx_power: float, bytes_rx: int, bytes_tx: int, partner: int, align_state: int, link_up: int):
+        MAVLink_message.__init__(self, MAVLink_medusa_optical_status_message.id, MAVLink_medusa_optical_status_message.msgname)
+        self._fieldnames = MAVLink_medusa_optical_status_message.fieldnames
+        self._instance_field = MAVLink_medusa_optical_status_message.instance_field
+        self._instance_offset = MAVLink_medusa_optical_status_message.instance_offset
+        self.time_boot_ms = time_boot_ms
+        self.pan_angle = pan_angle
+        self.rx_power = rx_power
+        self.bytes_rx = bytes_rx
+        self.bytes_tx = bytes_tx
+        self.partner = partner
+        self.align_state = align_state
+        self.link_up = link_up
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_boot_ms, self.pan_angle, self.rx_power, self.bytes_rx, self.bytes_tx, self.partner, self.align_state, self.link_up), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_medusa_optical_status_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16721,6 +16783,7 @@ setattr(MAVLink_heartbeat_message, "name", mavlink_msg_deprecated_name_property(
 mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_MEDUSA_COORD_STATE: MAVLink_medusa_coord_state_message,
     MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS: MAVLink_medusa_modem_status_message,
+    MAVLINK_MSG_ID_MEDUSA_OPTICAL_STATUS: MAVLink_medusa_optical_status_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17386,6 +17449,42 @@ class MAVLink(object):
 
         """
         self.send(self.medusa_modem_status_encode(time_boot_ms, tx_sent, tx_dropped, rx_frames, rx_rejected, tx_queue_len), force_mavlink1=force_mavlink1)
+
+    def medusa_optical_status_encode(self, time_boot_ms: int, pan_angle: float, rx_power: float, bytes_rx: int, bytes_tx: int, partner: int, align_state: int, link_up: int) -> MAVLink_medusa_optical_status_message:
+        """
+        State of the vehicle's optical modem and its beam alignment towards
+        its current optical partner, for the ground station. Sent on
+        the ground link, not on the optical link.
+
+        time_boot_ms              : Timestamp (time since system boot; in SITL the shared simulated clock). [ms] (type:uint32_t)
+        pan_angle                 : Pan axis angle of the optical head relative to the hull's bow, as reported by the pan actuator (positive to starboard). [rad] (type:float)
+        rx_power                  : Optical power the photodiode front end receives (NaN before the first report). [dBm] (type:float)
+        bytes_rx                  : Bulk-data bytes received and verified over the optical link since boot. [bytes] (type:uint32_t)
+        bytes_tx                  : Bulk-data bytes served to optical partners since boot. [bytes] (type:uint32_t)
+        partner                   : System id of the current optical partner (an id, dimensionless); 0 when none is scheduled. (type:uint8_t)
+        align_state               : Phase of the beam alignment (an enum, dimensionless). (type:uint8_t, values:MEDUSA_ALIGN_STATE)
+        link_up                   : 1 when frames from the partner decode over the optical link, else 0 (a flag, dimensionless). (type:uint8_t)
+
+        """
+        return MAVLink_medusa_optical_status_message(time_boot_ms, pan_angle, rx_power, bytes_rx, bytes_tx, partner, align_state, link_up)
+
+    def medusa_optical_status_send(self, time_boot_ms: int, pan_angle: float, rx_power: float, bytes_rx: int, bytes_tx: int, partner: int, align_state: int, link_up: int, force_mavlink1: bool = False) -> None:
+        """
+        State of the vehicle's optical modem and its beam alignment towards
+        its current optical partner, for the ground station. Sent on
+        the ground link, not on the optical link.
+
+        time_boot_ms              : Timestamp (time since system boot; in SITL the shared simulated clock). [ms] (type:uint32_t)
+        pan_angle                 : Pan axis angle of the optical head relative to the hull's bow, as reported by the pan actuator (positive to starboard). [rad] (type:float)
+        rx_power                  : Optical power the photodiode front end receives (NaN before the first report). [dBm] (type:float)
+        bytes_rx                  : Bulk-data bytes received and verified over the optical link since boot. [bytes] (type:uint32_t)
+        bytes_tx                  : Bulk-data bytes served to optical partners since boot. [bytes] (type:uint32_t)
+        partner                   : System id of the current optical partner (an id, dimensionless); 0 when none is scheduled. (type:uint8_t)
+        align_state               : Phase of the beam alignment (an enum, dimensionless). (type:uint8_t, values:MEDUSA_ALIGN_STATE)
+        link_up                   : 1 when frames from the partner decode over the optical link, else 0 (a flag, dimensionless). (type:uint8_t)
+
+        """
+        self.send(self.medusa_optical_status_encode(time_boot_ms, pan_angle, rx_power, bytes_rx, bytes_tx, partner, align_state, link_up), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

@@ -29,7 +29,8 @@ MAVLINK2_MAGIC = 0xFD
 # (message, field) pairs allowed without units=: mavschema.xsd has no unit string for them.
 # Each must say "dimensionless" in its XML description.
 DIMENSIONLESS_FIELDS = {("MEDUSA_COORD_STATE", "gamma")} | {
-    ("MEDUSA_MODEM_STATUS", name) for name in ("tx_sent", "tx_dropped", "rx_frames", "rx_rejected", "tx_queue_len")}
+    ("MEDUSA_MODEM_STATUS", name) for name in ("tx_sent", "tx_dropped", "rx_frames", "rx_rejected", "tx_queue_len")} | {
+    ("MEDUSA_OPTICAL_STATUS", name) for name in ("partner", "align_state", "link_up")}
 # (command, param index) pairs without units=; the description names the unit (1/s).
 UNITLESS_COMMAND_PARAMS = {("MAV_CMD_MEDUSA_COOP_START", 2)}
 # A udp recv that never arrives must fail the test, not hang it.
