@@ -10,8 +10,8 @@ Reads: nothing but the time passed to `run`. Writes: nothing; tasks do the work.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 US_PER_S = 1_000_000
 # A task that falls this many periods behind (e.g. after a long pause) skips ahead

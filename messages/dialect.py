@@ -90,7 +90,7 @@ def _check_ids(source_system: int, source_component: int) -> None:
             raise ValueError(f"{name} must be in {lowest}..{MAVLINK_ID_MAX}, got {value}")
 
 
-def connection(device: str, source_system: int, source_component: int, **kw: Any) -> "_mavutil.mavfile":
+def connection(device: str, source_system: int, source_component: int, **kw: Any) -> _mavutil.mavfile:
     """Open a mavutil connection (e.g. 'udpin:127.0.0.1:14550') speaking the MEDUSA dialect.
 
     Extra keyword arguments go to mavutil.mavlink_connection; ``dialect`` may not be given.
@@ -108,7 +108,7 @@ def connection(device: str, source_system: int, source_component: int, **kw: Any
     )
 
 
-def mav_parser(srcSystem: int, srcComponent: int) -> "_medusa_dialect.MAVLink":
+def mav_parser(srcSystem: int, srcComponent: int) -> _medusa_dialect.MAVLink:
     """Return a socket-less MAVLink 2 encoder/decoder (file=None) of the MEDUSA dialect.
 
     Encode with ``msg.pack(parser)``; decode with ``parser.parse_char(data)`` or

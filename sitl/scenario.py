@@ -99,7 +99,8 @@ class Scenario:
     def offsets_m(self) -> list[float]:
         if self.formation_offsets_m:
             if len(self.formation_offsets_m) < self.vehicles:
-                raise ValueError(f"formation_offsets_m has {len(self.formation_offsets_m)} entries for {self.vehicles} vehicles")
+                raise ValueError(
+                    f"formation_offsets_m has {len(self.formation_offsets_m)} entries for {self.vehicles} vehicles")
             return list(self.formation_offsets_m[: self.vehicles])
         centre = (self.vehicles - 1) / 2.0
         return [(i - centre) * self.formation_spacing_m for i in range(self.vehicles)]
@@ -107,7 +108,7 @@ class Scenario:
     def start(self, index: int) -> VehicleStart:
         return self.starts[index] if index < len(self.starts) else VehicleStart()
 
-    def validate(self) -> "Scenario":
+    def validate(self) -> Scenario:
         if not 1 <= self.vehicles <= 255:
             raise ValueError(f"vehicles must be 1..255, got {self.vehicles}")
         if not self.duration_s > 0:

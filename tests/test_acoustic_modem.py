@@ -81,7 +81,7 @@ def test_frames_arrive_in_order_with_the_reception_timestamp() -> None:
     tx_times = fleet.modems[0].status.tx_times_us
     delay_us = fleet.medium.propagation_delay_us(400.0)
     assert [t for _, t in got] == [t + fleet.medium.airtime_us(len(f)) + delay_us
-                                   for t, f in zip(tx_times, frames)]
+                                   for t, f in zip(tx_times, frames, strict=True)]
     parser = mav.MAVLink(None)
     assert [m.custom_mode for m in parser.parse_buffer(b"".join(p for p, _ in got))] == [
         0, 1, 2]

@@ -14,9 +14,20 @@ import pytest
 
 from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
-from sitl.dynamics.medusa import (PSI_RAD, R_RAD_S, U_M_S, V_M_S, X_M, Y_M, MedusaParams,
-                                  derivative, step, steady_surge_speed_m_s,
-                                  steady_yaw_rate_rad_s, wrap_angle_rad)
+from sitl.dynamics.medusa import (
+    PSI_RAD,
+    R_RAD_S,
+    U_M_S,
+    V_M_S,
+    X_M,
+    Y_M,
+    MedusaParams,
+    derivative,
+    steady_surge_speed_m_s,
+    steady_yaw_rate_rad_s,
+    step,
+    wrap_angle_rad,
+)
 from sitl.dynamics.thrusters import ThrusterParams, body_wrench
 
 DT_S = 0.01
@@ -95,7 +106,7 @@ def test_open_loop_straight_run_is_unstable_above_critical_speed() -> None:
     # The Munk moment -(m_v - m_u) u v makes straight motion directionally unstable
     # once (m_u u)(m_v - m_u) u > Yv Nr (linearised sway-yaw determinant < 0). With the
     # facts.md numbers that is u above about 0.675 m/s: the yaw-rate loop must hold it.
-    m_u, m_v, m_r = PARAMS.m_u_kg, PARAMS.m_v_kg, PARAMS.m_r_kg_m2
+    m_u, m_v = PARAMS.m_u_kg, PARAMS.m_v_kg
     critical_u_m_s = math.sqrt(PARAMS.lin_damping_sway_N_s_m * PARAMS.lin_damping_yaw_N_m_s
                                / (m_u * (m_v - m_u)))
     assert critical_u_m_s == pytest.approx(0.675, abs=1e-3)

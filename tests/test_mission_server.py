@@ -10,8 +10,7 @@ import struct
 
 import pytest
 
-from autopilot.mavlink.mission_server import (
-    MAX_MISSION_RANGE_M, MISSION_TOTAL_NO_MISSION, MissionServer)
+from autopilot.mavlink.mission_server import MAX_MISSION_RANGE_M, MISSION_TOTAL_NO_MISSION, MissionServer
 from autopilot.mission.geo import DEFAULT_ORIGIN
 from autopilot.mission.wpl import MissionItem, mission_from_items, parse_wpl
 from messages.dialect import load
@@ -81,7 +80,7 @@ class Link:
         assert parsed is not None and len(parsed) == 1
         out = parsed[0]
         assert out.get_type() == msg.get_type()
-        for name, ftype in zip(msg.fieldnames, msg.fieldtypes):
+        for name, ftype in zip(msg.fieldnames, msg.fieldtypes, strict=True):
             sent, got = getattr(msg, name), getattr(out, name)
             if ftype == "float":
                 sent = f32(sent)

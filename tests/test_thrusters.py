@@ -7,8 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sitl.dynamics.thrusters import (PORT, STARBOARD, ThrusterBank, ThrusterParams,
-                                     body_wrench)
+from sitl.dynamics.thrusters import PORT, STARBOARD, ThrusterBank, ThrusterParams, body_wrench
 
 DT_S = 0.01
 DT_US = 10_000
@@ -106,7 +105,7 @@ def test_lag_is_exact_first_order_with_63_percent_at_one_time_constant() -> None
             times_s.append(elapsed_s)
             fractions.append(fraction)
         t_us += DT_US
-    crossing_s = next(t for t, f in zip(times_s, fractions) if f >= 1.0 - math.exp(-1.0))
+    crossing_s = next(t for t, f in zip(times_s, fractions, strict=True) if f >= 1.0 - math.exp(-1.0))
     assert abs(crossing_s - 1.0 / pole) <= DT_S
 
 

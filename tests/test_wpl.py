@@ -6,7 +6,14 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.mission.geo import DEFAULT_ORIGIN
 from autopilot.mission.wpl import (
-    Mission, MissionItem, format_wpl, mission_from_items, mission_to_items, read_wpl, write_wpl)
+    Mission,
+    MissionItem,
+    format_wpl,
+    mission_from_items,
+    mission_to_items,
+    read_wpl,
+    write_wpl,
+)
 
 WP = mavlink2.MAV_CMD_NAV_WAYPOINT
 SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED

@@ -30,8 +30,9 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
 
 from messages.dialect import load
 
@@ -237,7 +238,7 @@ def _valid_result(result: Any) -> bool:
 
 def _same_params(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
     # NaN in a reserved parameter is legal and must still match its retransmission.
-    return len(a) == len(b) and all(x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b))
+    return len(a) == len(b) and all(x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b, strict=True))
 
 
 def _check_id(label: str, value: int) -> None:

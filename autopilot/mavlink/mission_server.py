@@ -83,8 +83,9 @@ Behaviour and the decisions behind it:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from autopilot.mission.geo import GeodeticOrigin
 from autopilot.mission.wpl import MissionItem

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 #: Segments (and fillet overhangs) shorter than this are treated as zero length.
 DEGENERATE_LENGTH_M = 1e-6
@@ -267,7 +267,7 @@ def build_path(waypoints_ne_m: Sequence[tuple[float, float]],
         raise ValueError(f"a path needs at least 2 waypoints, got {n_wp}")
     if len(radii) != n_wp:
         raise ValueError(f"{n_wp} waypoints but {len(radii)} turn radii")
-    for i, ((pn, pe), r) in enumerate(zip(wps, radii)):
+    for i, ((pn, pe), r) in enumerate(zip(wps, radii, strict=True)):
         if not (math.isfinite(pn) and math.isfinite(pe)):
             raise ValueError(f"waypoint {i} is not finite: ({pn}, {pe})")
         if not (math.isfinite(r) and r >= 0.0):

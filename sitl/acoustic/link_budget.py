@@ -91,7 +91,7 @@ DEFAULT_WIND_M_S = 5.0
 BITS_PER_BYTE = 8
 
 
-class ErrorModel(str, enum.Enum):
+class ErrorModel(enum.StrEnum):
     """How an SNR becomes a frame error probability."""
 
     BFSK_NONCOHERENT = "bfsk_noncoherent"   # BER of incoherent binary FSK, FER from bits

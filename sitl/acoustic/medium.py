@@ -52,9 +52,8 @@ deliveries. Times passed to ``start_transmission`` and ``advance`` must never de
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np

@@ -128,7 +128,7 @@ class MedusaParams:
         return self.yaw_inertia_kg_m2 + self.added_inertia_yaw_kg_m2
 
     @cached_property
-    def _coeffs(self) -> "_Coeffs":
+    def _coeffs(self) -> _Coeffs:
         # Cached on the frozen instance so a step does no parameter arithmetic. Every
         # coefficient is pre-divided by its axis's mass so an acceleration is a plain sum.
         m_u = self.m_u_kg
@@ -144,7 +144,7 @@ class MedusaParams:
         )
 
     @cached_property
-    def _columns(self) -> "_ColumnCoeffs":
+    def _columns(self) -> _ColumnCoeffs:
         c = self._coeffs
         return _ColumnCoeffs(
             inv_mass_col=np.array([[c.inv_m_u], [c.inv_m_v], [c.inv_m_r]]),
@@ -197,32 +197,51 @@ def _rk4_float(x: float, y: float, psi: float, u: float, v: float, r: float,
     inv_m_u, xu, xuu, cor_u, inv_m_v, yv, yvv, cor_v, inv_m_r, nr, nrr, cor_r = c
     cos = math.cos
     sin = math.sin
-    au = fx * inv_m_u; av = fy * inv_m_v; ar = mz * inv_m_r
+    au = fx * inv_m_u
+    av = fy * inv_m_v
+    ar = mz * inv_m_r
     h2 = 0.5 * dt
     # Stage 1
-    cp = cos(psi); sp = sin(psi)
-    k1x = u * cp - v * sp; k1y = u * sp + v * cp
+    cp = cos(psi)
+    sp = sin(psi)
+    k1x = u * cp - v * sp
+    k1y = u * sp + v * cp
     k1u = au + xu * u + (xuu * abs(u)) * u + cor_u * (v * r)
     k1v = av + yv * v + (yvv * abs(v)) * v + cor_v * (u * r)
     k1r = ar + nr * r + (nrr * abs(r)) * r + cor_r * (u * v)
     # Stage 2
-    p2 = psi + h2 * r; u2 = u + h2 * k1u; v2 = v + h2 * k1v; r2 = r + h2 * k1r
-    cp = cos(p2); sp = sin(p2)
-    k2x = u2 * cp - v2 * sp; k2y = u2 * sp + v2 * cp
+    p2 = psi + h2 * r
+    u2 = u + h2 * k1u
+    v2 = v + h2 * k1v
+    r2 = r + h2 * k1r
+    cp = cos(p2)
+    sp = sin(p2)
+    k2x = u2 * cp - v2 * sp
+    k2y = u2 * sp + v2 * cp
     k2u = au + xu * u2 + (xuu * abs(u2)) * u2 + cor_u * (v2 * r2)
     k2v = av + yv * v2 + (yvv * abs(v2)) * v2 + cor_v * (u2 * r2)
     k2r = ar + nr * r2 + (nrr * abs(r2)) * r2 + cor_r * (u2 * v2)
     # Stage 3
-    p3 = psi + h2 * r2; u3 = u + h2 * k2u; v3 = v + h2 * k2v; r3 = r + h2 * k2r
-    cp = cos(p3); sp = sin(p3)
-    k3x = u3 * cp - v3 * sp; k3y = u3 * sp + v3 * cp
+    p3 = psi + h2 * r2
+    u3 = u + h2 * k2u
+    v3 = v + h2 * k2v
+    r3 = r + h2 * k2r
+    cp = cos(p3)
+    sp = sin(p3)
+    k3x = u3 * cp - v3 * sp
+    k3y = u3 * sp + v3 * cp
     k3u = au + xu * u3 + (xuu * abs(u3)) * u3 + cor_u * (v3 * r3)
     k3v = av + yv * v3 + (yvv * abs(v3)) * v3 + cor_v * (u3 * r3)
     k3r = ar + nr * r3 + (nrr * abs(r3)) * r3 + cor_r * (u3 * v3)
     # Stage 4
-    p4 = psi + dt * r3; u4 = u + dt * k3u; v4 = v + dt * k3v; r4 = r + dt * k3r
-    cp = cos(p4); sp = sin(p4)
-    k4x = u4 * cp - v4 * sp; k4y = u4 * sp + v4 * cp
+    p4 = psi + dt * r3
+    u4 = u + dt * k3u
+    v4 = v + dt * k3v
+    r4 = r + dt * k3r
+    cp = cos(p4)
+    sp = sin(p4)
+    k4x = u4 * cp - v4 * sp
+    k4y = u4 * sp + v4 * cp
     k4u = au + xu * u4 + (xuu * abs(u4)) * u4 + cor_u * (v4 * r4)
     k4v = av + yv * v4 + (yvv * abs(v4)) * v4 + cor_v * (u4 * r4)
     k4r = ar + nr * r4 + (nrr * abs(r4)) * r4 + cor_r * (u4 * v4)
@@ -242,15 +261,21 @@ def _f_columns(s: np.ndarray, accel_tau: np.ndarray, c: _ColumnCoeffs) -> np.nda
     accel_tau (3, N) is tau already divided by the axis masses. The three body axes are
     one (3, N) block, so a stage costs about twenty numpy calls whatever the fleet size.
     """
-    psi = s[PSI_RAD]; u = s[U_M_S]; v = s[V_M_S]; r = s[R_RAD_S]
+    psi = s[PSI_RAD]
+    u = s[U_M_S]
+    v = s[V_M_S]
+    r = s[R_RAD_S]
     nu = s[U_M_S:]
-    cp = np.cos(psi); sp = np.sin(psi)
+    cp = np.cos(psi)
+    sp = np.sin(psi)
     k = np.empty_like(s)
     k[X_M] = u * cp - v * sp
     k[Y_M] = u * sp + v * cp
     k[PSI_RAD] = r
     cross = np.empty_like(nu)
-    cross[0] = v * r; cross[1] = u * r; cross[2] = u * v
+    cross[0] = v * r
+    cross[1] = u * r
+    cross[2] = u * v
     k[U_M_S:] = (accel_tau + c.lin_col * nu + (c.quad_col * abs(nu)) * nu
                  + c.coriolis_col * cross)
     return k

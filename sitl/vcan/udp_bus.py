@@ -43,7 +43,7 @@ import struct
 import sys
 import threading
 import time
-from typing import Any, Optional
+from typing import Any
 
 import can
 from can.bus import BusABC, CanProtocol
@@ -162,10 +162,10 @@ class LoopbackUdpBus(BusABC):
     def __init__(
         self,
         channel: Any = None,
-        can_filters: Optional[can.typechecking.CanFilters] = None,
+        can_filters: can.typechecking.CanFilters | None = None,
         receive_own_messages: bool = False,
         rcvbuf_request_bytes: int = DEFAULT_RCVBUF_REQUEST_BYTES,
-        sender_id: Optional[int] = None,
+        sender_id: int | None = None,
         fd: bool = False,
         sim_time: bool = False,
         drop_own_in_kernel: bool = False,
@@ -231,7 +231,7 @@ class LoopbackUdpBus(BusABC):
 
     # ---- transmit -------------------------------------------------------------------------
 
-    def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Broadcast one frame to every bus on this channel. Raises ValueError on a bad frame."""
         if not self._open:
             raise can.CanOperationError("udp_loopback bus is shut down")
@@ -282,7 +282,7 @@ class LoopbackUdpBus(BusABC):
             self._sendto(datagram, timeout)
             self.tx_count = seq
 
-    def _sendto(self, datagram: bytes, timeout: Optional[float]) -> None:
+    def _sendto(self, datagram: bytes, timeout: float | None) -> None:
         try:
             self._sock.sendto(datagram, self._address)
             return
@@ -301,7 +301,7 @@ class LoopbackUdpBus(BusABC):
 
     # ---- receive --------------------------------------------------------------------------
 
-    def _parse(self, datagram: bytes) -> Optional[can.Message]:
+    def _parse(self, datagram: bytes) -> can.Message | None:
         """Turn one datagram into a Message, or None if it is malformed or our own echo."""
         size = len(datagram)
         if size < HEADER.size:
@@ -354,7 +354,7 @@ class LoopbackUdpBus(BusABC):
             is_rx=not own,
         )
 
-    def _recv_datagram(self, timeout: Optional[float], deadline: Optional[float]) -> Optional[bytes]:
+    def _recv_datagram(self, timeout: float | None, deadline: float | None) -> bytes | None:
         """One datagram, waiting at most until ``deadline`` (monotonic s); None on timeout."""
         if not self._open:
             raise can.CanOperationError("udp_loopback bus is shut down")
@@ -375,7 +375,7 @@ class LoopbackUdpBus(BusABC):
             if not readable:
                 return None
 
-    def _recv_internal(self, timeout: Optional[float]) -> tuple[Optional[can.Message], bool]:
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             datagram = self._recv_datagram(timeout, deadline)
