@@ -13,7 +13,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-US_PER_S = 1_000_000
+from messages.units import US_PER_S
+
 # A task that falls this many periods behind (e.g. after a long pause) skips ahead
 # instead of running a burst of catch-up calls.
 MAX_CATCH_UP_PERIODS = 2

@@ -12,6 +12,7 @@ import math
 import numpy as np
 import pytest
 
+from messages.angles import wrap_angle_array_rad, wrap_angle_rad
 from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.medusa import (
@@ -26,7 +27,6 @@ from sitl.dynamics.medusa import (
     steady_surge_speed_m_s,
     steady_yaw_rate_rad_s,
     step,
-    wrap_angle_rad,
 )
 from sitl.dynamics.thrusters import ThrusterParams, body_wrench
 
@@ -238,7 +238,7 @@ def test_psi_wrapped_to_half_open_interval() -> None:
     assert wrap_angle_rad(math.pi) == math.pi
     assert wrap_angle_rad(3 * math.pi) == pytest.approx(math.pi)
     assert wrap_angle_rad(0.1) == 0.1
-    wrapped = medusa.wrap_angle_array_rad(np.array([-math.pi, 4.0, -4.0, 0.1]))
+    wrapped = wrap_angle_array_rad(np.array([-math.pi, 4.0, -4.0, 0.1]))
     np.testing.assert_allclose(wrapped, [math.pi, 4.0 - 2 * math.pi, 2 * math.pi - 4.0, 0.1])
 
 

@@ -34,7 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from messages.dialect import load
+from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN, load
 
 mav = load()
 
@@ -60,7 +60,6 @@ ACK_REPLAY_WINDOW_S = 5.0
 ACK_REPLAY_MAX_ENTRIES = 32
 
 BROADCAST_ID = 0
-MAVLINK_ID_MAX = 255
 
 _VALID_RESULTS = frozenset(k for k in mav.enums["MAV_RESULT"] if k != mav.MAV_RESULT_ENUM_END)
 _COMMS_MODES = frozenset(k for k in mav.enums["MEDUSA_COMMS_MODE"] if k != mav.MEDUSA_COMMS_MODE_ENUM_END)
@@ -242,8 +241,8 @@ def _same_params(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
 
 
 def _check_id(label: str, value: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAVLINK_ID_MAX:
-        raise ValueError(f"{label} must be an int in 1..{MAVLINK_ID_MAX}, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int) or not SOURCE_SYSTEM_MIN <= value <= MAVLINK_ID_MAX:
+        raise ValueError(f"{label} must be an int in {SOURCE_SYSTEM_MIN}..{MAVLINK_ID_MAX}, got {value!r}")
 
 
 @dataclass

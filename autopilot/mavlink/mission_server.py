@@ -89,7 +89,8 @@ from typing import Any
 
 from autopilot.mission.geo import GeodeticOrigin
 from autopilot.mission.wpl import MissionItem
-from messages.dialect import load
+from messages.dialect import MAVLINK_ID_MAX, MAVLINK_ID_MIN, SOURCE_SYSTEM_MIN, load
+from messages.units import DEG_E7_PER_DEG  # MISSION_ITEM_INT carries degrees * 1e7
 
 mav = load()
 
@@ -102,9 +103,6 @@ MAX_MISSION_RANGE_M = 20_000.0
 RETRY_TIMEOUT_S = 1.5
 #: Re-sends before a transaction is given up (spec maximum 5).
 MAX_RETRIES = 5
-#: MISSION_ITEM_INT carries latitude/longitude as degrees * 1e7.
-DEG_E7_PER_DEG = 1e7
-
 _MAX_ABS_LAT_DEG = 90.0
 _MAX_ABS_LON_DEG = 180.0
 _INT32_MIN = -(2 ** 31)
@@ -116,8 +114,6 @@ MISSION_TOTAL_NO_MISSION = _UINT16_MAX
 MISSION_MODE_UNKNOWN = 0
 #: STATUSTEXT.text is char[50].
 STATUSTEXT_MAX_CHARS = 50
-_MAVLINK_ID_MAX = 255
-_MIN_SYSTEM_ID = 1
 
 _SPEED_NO_CHANGE = -1.0
 _SPEED_DEFAULT = -2.0
@@ -199,8 +195,8 @@ class MissionServer:
                  validate: Validator, max_items: int = MAX_MISSION_ITEMS,
                  retry_timeout_s: float = RETRY_TIMEOUT_S, max_retries: int = MAX_RETRIES) -> None:
         for name, value, lowest, highest in (
-                ("system_id", system_id, _MIN_SYSTEM_ID, _MAVLINK_ID_MAX),
-                ("component_id", component_id, 0, _MAVLINK_ID_MAX),
+                ("system_id", system_id, SOURCE_SYSTEM_MIN, MAVLINK_ID_MAX),
+                ("component_id", component_id, MAVLINK_ID_MIN, MAVLINK_ID_MAX),
                 ("max_items", max_items, 1, _UINT16_MAX),
                 ("max_retries", max_retries, 0, _UINT16_MAX)):
             if isinstance(value, bool) or not isinstance(value, int) \

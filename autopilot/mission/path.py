@@ -6,7 +6,7 @@ heading, the signed curvature and the segment, and, for a position, the closest 
 the signed cross-track distance.
 
 Frames and signs: local NED, north is x and east is y; headings are measured from north,
-clockwise positive, wrapped to [-pi, pi]; curvature is positive for a right (clockwise)
+clockwise positive, wrapped to (-pi, pi]; curvature is positive for a right (clockwise)
 turn; cross-track is positive to the right of the path direction.
 
 Construction (:func:`build_path`): straight legs join consecutive waypoints; each interior
@@ -27,6 +27,8 @@ from bisect import bisect_right
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from messages.angles import wrap_angle_rad
+
 #: Segments (and fillet overhangs) shorter than this are treated as zero length.
 DEGENERATE_LENGTH_M = 1e-6
 #: Fillets may overlap on a leg by this much and are then shrunk to fit: MAVLink carries
@@ -40,13 +42,7 @@ COLLINEAR_ANGLE_RAD = 1e-9
 #: U-turn plus a lane) so that the search cannot jump across lanes.
 DEFAULT_SEARCH_WINDOW_M = 10.0
 
-_TWO_PI = 2.0 * math.pi
 _MAX_MERGED_SWEEP_RAD = math.pi + 1e-9
-
-
-def wrap_angle_rad(angle_rad: float) -> float:
-    """Wrap an angle to [-pi, pi]."""
-    return math.remainder(angle_rad, _TWO_PI)
 
 
 @dataclass(frozen=True, slots=True)

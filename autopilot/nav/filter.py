@@ -25,17 +25,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from messages.angles import wrap_angle_rad
+
 POSITION_NOISE_STD_M = 0.3
 HEADING_NOISE_STD_RAD = math.radians(0.5)
 SURGE_SPEED_NOISE_STD_M_S = 0.02
 YAW_RATE_NOISE_STD_RAD_S = math.radians(0.2)
-
-_TWO_PI = 2.0 * math.pi
-
-
-def _wrap_pi(angle_rad: float) -> float:
-    """Angle in [-pi, pi)."""
-    return (angle_rad + math.pi) % _TWO_PI - math.pi
 
 
 @dataclass(frozen=True)
@@ -164,15 +159,15 @@ class NavFilter:
         if not self._accept(t_s, psi_rad):
             return False
         if not self._has_heading:
-            self._psi = _wrap_pi(psi_rad)
+            self._psi = wrap_angle_rad(psi_rad)
             self._p_psi = self._r_psi_rad2
             self._p_psi_r = 0.0
             self._has_heading = True
             return True
         s = self._p_psi + self._r_psi_rad2
         k_psi, k_r = self._p_psi / s, self._p_psi_r / s
-        y = _wrap_pi(psi_rad - self._psi)
-        self._psi = _wrap_pi(self._psi + k_psi * y)
+        y = wrap_angle_rad(psi_rad - self._psi)
+        self._psi = wrap_angle_rad(self._psi + k_psi * y)
         self._r += k_r * y
         p_psi, p_psi_r = self._p_psi, self._p_psi_r
         self._p_psi = p_psi - k_psi * p_psi
@@ -187,7 +182,7 @@ class NavFilter:
         s = self._p_r + self._r_r_rad2_s2
         k_psi, k_r = self._p_psi_r / s, self._p_r / s
         y = r_rad_s - self._r
-        self._psi = _wrap_pi(self._psi + k_psi * y)
+        self._psi = wrap_angle_rad(self._psi + k_psi * y)
         self._r += k_r * y
         p_psi_r, p_r = self._p_psi_r, self._p_r
         self._p_psi -= k_psi * p_psi_r
@@ -269,7 +264,7 @@ class NavFilter:
             psi_mid = psi + 0.5 * dt * self._r
             north += dt * self._u * math.cos(psi_mid)
             east += dt * self._u * math.sin(psi_mid)
-            psi = _wrap_pi(psi + dt * self._r)
+            psi = wrap_angle_rad(psi + dt * self._r)
         return north, east, psi, self._r
 
     def _predict(self, dt: float) -> None:

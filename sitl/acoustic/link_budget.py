@@ -45,6 +45,8 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
+from messages.units import HZ_PER_KHZ, M_PER_KM
+
 # --- Thorp absorption coefficients (f in kHz, result in dB/km) ---
 _THORP_LOW_DB_PER_KM = 0.11          # boric-acid relaxation term numerator
 _THORP_LOW_RELAX_KHZ2 = 1.0          # its relaxation frequency squared
@@ -53,8 +55,6 @@ _THORP_MGSO4_RELAX_KHZ2 = 4100.0     # its relaxation frequency squared
 _THORP_VISCOUS_DB_PER_KM_KHZ2 = 2.75e-4  # pure-water viscous absorption per kHz^2
 _THORP_FLOOR_DB_PER_KM = 0.003       # low-frequency floor
 
-M_PER_KM = 1000.0
-HZ_PER_KHZ = 1000.0
 REFERENCE_RANGE_M = 1.0              # source levels are quoted at 1 m
 DB_PER_DECADE_POWER = 10.0           # 10 log10 for power ratios
 
@@ -88,7 +88,6 @@ DEFAULT_SOURCE_LEVEL_DB = 140.0      # effective, dB re 1 uPa at 1 m
 DEFAULT_SPREADING_K = 1.5
 DEFAULT_SHIPPING_ACTIVITY = 0.5
 DEFAULT_WIND_M_S = 5.0
-BITS_PER_BYTE = 8
 
 
 class ErrorModel(enum.StrEnum):

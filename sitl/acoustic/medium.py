@@ -58,10 +58,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from messages.units import BITS_PER_BYTE, US_PER_S
 from sitl.acoustic import link_budget as lb
 from sitl.acoustic.link_budget import ErrorModel
 
-US_PER_S = 1_000_000
 DEFAULT_SOUND_SPEED_M_S = 1500.0
 DEFAULT_PREAMBLE_S = 0.1             # synchronisation preamble before the data bits
 DEFAULT_GUARD_S = 0.05               # silence for the multipath tail after the data
@@ -238,7 +238,7 @@ class AcousticMedium:
         if isinstance(n_bytes, bool) or not isinstance(n_bytes, int) or n_bytes < 0:
             raise ValueError(f"n_bytes must be an int >= 0, got {n_bytes!r}")
         p = self._params
-        seconds = p.preamble_s + p.guard_s + n_bytes * lb.BITS_PER_BYTE / p.bit_rate_bps
+        seconds = p.preamble_s + p.guard_s + n_bytes * BITS_PER_BYTE / p.bit_rate_bps
         return round(seconds * US_PER_S)
 
     def propagation_delay_us(self, range_m: float) -> int:
@@ -286,7 +286,7 @@ class AcousticMedium:
         airtime_us = self.airtime_us(len(payload))
         end_us = t_us + airtime_us
         self._tx[node].append((t_us, end_us))
-        n_bits = len(payload) * lb.BITS_PER_BYTE
+        n_bits = len(payload) * BITS_PER_BYTE
         seq = self._seq
         self._seq += 1
         for receiver in range(self._n):

@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from messages import lockstep as ls
+from messages.units import US_PER_S
 from sitl.acoustic.medium import AcousticMedium, AcousticParams
 from sitl.devices.acoustic_modem import AcousticModem, ModemParams, route_deliveries
 
-US_PER_S = 1_000_000
 ACOUSTIC_LOG_COLUMNS = ("t_s", "event", "vehicle", "peer", "frame_hex")
 
 

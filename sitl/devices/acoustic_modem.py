@@ -41,9 +41,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from messages.units import US_PER_S
 from sitl.acoustic.medium import AcousticMedium, Delivery
 
-US_PER_S = 1_000_000
 DEFAULT_QUEUE_LIMIT_FRAMES = 8
 DEFAULT_BACKOFF_MIN_S = 0.1
 DEFAULT_BACKOFF_MAX_S = 1.0

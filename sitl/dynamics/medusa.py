@@ -3,7 +3,7 @@
 Reads:   vehicle state (N, 6) [X_M, Y_M, PSI_RAD, U_M_S, V_M_S, R_RAD_S], body wrench
          tau (N, 3) [X_N, Y_N, N_N_m], ocean current (2,) or (N, 2) [north, east] m/s.
 Writes:  the state derivative (``derivative``) or the state one step later (``step``,
-         classic RK4, psi wrapped to (-pi, pi]). Inputs are never modified.
+         classic RK4, psi wrapped to (-pi, pi] by messages.angles). Inputs are never modified.
 Rate:    called by the world at its physics rate (default 100 Hz) for the whole fleet.
 Params:  ``MedusaParams`` (mass, yaw inertia, added mass, linear and quadratic damping,
          from the DSOR-ISR MEDUSA simulator configuration, see facts.md).
@@ -53,6 +53,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from messages.angles import wrap_angle_array_rad, wrap_angle_rad
+
 X_M = 0
 Y_M = 1
 PSI_RAD = 2
@@ -67,9 +69,6 @@ TAU_N_N_M = 2
 TAU_DIM = 3
 
 CURRENT_DIM = 2
-
-_PI = math.pi
-_TWO_PI = 2.0 * math.pi
 
 # Up to this many vehicles a per-vehicle loop over Python floats beats numpy's fixed
 # per-call cost (measured: about 3 us per vehicle against about 50 us flat for numpy).
@@ -294,21 +293,6 @@ def _rk4_columns(s: np.ndarray, tau: np.ndarray, cn: Any, ce: Any,
     new[X_M] += dt * cn
     new[Y_M] += dt * ce
     return new
-
-
-def wrap_angle_rad(angle_rad: float) -> float:
-    """Wrap an angle to (-pi, pi]. Identity (bit-exact) for angles already in range."""
-    if -_PI < angle_rad <= _PI:
-        return angle_rad
-    return _PI - (_PI - angle_rad) % _TWO_PI
-
-
-def wrap_angle_array_rad(angle_rad: np.ndarray) -> np.ndarray:
-    """Vector form of ``wrap_angle_rad``; elementwise the same arithmetic."""
-    out = (angle_rad > _PI) | (angle_rad <= -_PI)
-    if out.any():
-        angle_rad = np.where(out, _PI - (_PI - angle_rad) % _TWO_PI, angle_rad)
-    return angle_rad
 
 
 def _as_batch(state: np.ndarray, tau: np.ndarray, current_ne_m_s: np.ndarray

@@ -31,11 +31,12 @@ from functools import cached_property
 
 import numpy as np
 
+from messages.units import US_PER_S
+
 PORT = 0
 STARBOARD = 1
 THRUSTERS_PER_VEHICLE = 2
 PERCENT_LIMIT = 100.0
-US_PER_S = 1_000_000
 # A dt that is not a whole number of microseconds would make the step grid drift.
 _DT_ROUNDING_TOLERANCE_US = 1e-3
 
