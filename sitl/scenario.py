@@ -13,6 +13,9 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from messages.comms_modes import parse_comms
+from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
+from messages.signing_key import SigningKeyError, signing_key_from_hex
 from sitl.acoustic.medium import AcousticParams
 from sitl.devices.acoustic_modem import ModemParams
 from sitl.devices.esc import EscParams
@@ -64,7 +67,7 @@ class Scenario:
     physics_rate_hz: float = 100.0
     log_rate_hz: float = 10.0
     lockstep_timeout_s: float = 10.0
-    can_port_base: int = 42000
+    can_port_base: int = CAN_PORT_BASE  # vehicle i's CAN bus is UDP port (base + i)
     formation_spacing_m: float = 3.0
     formation_offsets_m: tuple[float, ...] = ()
     origin_lat_deg: float = 38.6936
@@ -77,8 +80,8 @@ class Scenario:
     coop_start_s: float = 20.0       # simulated time of the cooperative start (mavlink upload)
     setup_speedup: float = 10.0      # pace of the world while the ground station sets up the fleet
     setup_timeout_s: float = 10.0    # wall seconds a ground-station step may take
-    mavlink_port_base: int = 14600   # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
-    gcs_port: int = 14550            # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
+    mavlink_port_base: int = MAVLINK_PORT_BASE  # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
+    gcs_port: int = GCS_PORT         # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
     signing_key_hex: str = ""        # 64 hex digits: every vehicle signs and requires signed writes
     # Cooperative path following: how vehicles decide to broadcast gamma over the acoustic
     # link: "continuous" (ideal exchange, every control step, no channel), "periodic:HZ",
@@ -119,7 +122,7 @@ class Scenario:
             raise ValueError("physics_rate_hz must be within 10..10000")
         if not 0 < self.log_rate_hz <= self.physics_rate_hz:
             raise ValueError("log_rate_hz must be positive and at most physics_rate_hz")
-        if not 1024 <= self.can_port_base <= 65535 - self.vehicles:
+        if not UNPRIVILEGED_PORT_MIN <= self.can_port_base <= PORT_MAX - self.vehicles:
             raise ValueError("can_port_base out of range")
         parse_comms(self.comms)
         if not (self.coord_steady_after_s >= 0 and math.isfinite(self.coord_steady_after_s)):
@@ -134,16 +137,15 @@ class Scenario:
             raise ValueError("setup_speedup must be a positive factor")
         if not self.setup_timeout_s > 0:
             raise ValueError("setup_timeout_s must be positive")
-        if not 1024 <= self.mavlink_port_base <= 65535 - self.vehicles:
+        if not UNPRIVILEGED_PORT_MIN <= self.mavlink_port_base <= PORT_MAX - self.vehicles:
             raise ValueError("mavlink_port_base out of range")
-        if not (self.gcs_port == 0 or 1024 <= self.gcs_port <= 65535):
-            raise ValueError("gcs_port must be 0 (off) or a port 1024..65535")
+        if not (self.gcs_port == 0 or UNPRIVILEGED_PORT_MIN <= self.gcs_port <= PORT_MAX):
+            raise ValueError(f"gcs_port must be 0 (off) or a port {UNPRIVILEGED_PORT_MIN}..{PORT_MAX}")
         if self.signing_key_hex:
             try:
-                if len(bytes.fromhex(self.signing_key_hex)) != 32:
-                    raise ValueError
-            except ValueError:
-                raise ValueError("signing_key_hex must be 64 hex digits") from None
+                signing_key_from_hex(self.signing_key_hex)
+            except SigningKeyError as exc:
+                raise ValueError(f"signing_key_hex: {exc}") from None
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
@@ -161,27 +163,6 @@ def _build(cls, table: dict[str, Any], where: str):
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
     return cls(**table)
-
-
-COMMS_MODES = ("continuous", "periodic", "time", "state")
-
-
-def parse_comms(text: str) -> tuple[str, float]:
-    """'state' -> ('state', 0.0); 'periodic:2' -> ('periodic', 2.0). ValueError otherwise."""
-    mode, _, rate = str(text).partition(":")
-    if mode not in COMMS_MODES:
-        raise ValueError(f"comms must be one of continuous, periodic:HZ, time, state; got {text!r}")
-    if mode == "periodic":
-        try:
-            rate_hz = float(rate)
-        except ValueError:
-            raise ValueError(f"periodic comms needs a rate, e.g. periodic:0.25; got {text!r}") from None
-        if not (rate_hz > 0 and math.isfinite(rate_hz)):
-            raise ValueError(f"periodic rate must be a positive number of Hz, got {rate!r}")
-        return mode, rate_hz
-    if rate:
-        raise ValueError(f"only periodic comms takes a rate; got {text!r}")
-    return mode, 0.0
 
 
 def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:

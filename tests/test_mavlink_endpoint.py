@@ -19,6 +19,7 @@ import pytest
 
 from autopilot.mavlink import endpoint as ep_mod
 from autopilot.mavlink.endpoint import MavlinkEndpoint, allow_heartbeat_and_radio_status
+from messages import ports
 from messages.dialect import load
 
 mav = load()
@@ -128,13 +129,13 @@ def make_ep(listener):
 
 
 # -------------------------------------------------------------- transport
-def test_default_bind_is_loopback_port_14600_plus_system_id():
+def test_default_bind_is_loopback_port_base_plus_system_id():
     e = MavlinkEndpoint(201, gcs_address=None)
     try:
-        assert e.local_address == ("127.0.0.1", ep_mod.VEHICLE_PORT_BASE + 201)
+        assert e.local_address == ("127.0.0.1", ports.MAVLINK_PORT_BASE + 201)
     finally:
         e.close()
-    assert ep_mod.GCS_ADDRESS == ("127.0.0.1", 14550)
+    assert ep_mod.GCS_ADDRESS == ("127.0.0.1", ports.GCS_PORT)
 
 
 @pytest.mark.parametrize("address", [("0.0.0.0", 0), ("8.8.8.8", 0), ("localhost", 0), "nope"])

@@ -54,24 +54,27 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from messages.dialect import load
+from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN, load
+from messages.ports import GCS_PORT, LOOPBACK_HOST, MAVLINK_PORT_BASE, mavlink_port
+from messages.signing_key import SIGNING_KEY_BYTES
+from messages.units import US_PER_S
 
 _mav = load()
 
 MAVLink_message = _mav.MAVLink_message
 
-VEHICLE_PORT_BASE = 14600
-GCS_ADDRESS = ("127.0.0.1", 14550)
-LOOPBACK_HOST = "127.0.0.1"
+#: Where every vehicle streams telemetry unless told otherwise.
+GCS_ADDRESS = (LOOPBACK_HOST, GCS_PORT)
+#: autopilot/main.py's name for the port base (messages.ports holds the value).
+VEHICLE_PORT_BASE = MAVLINK_PORT_BASE
 
 #: Simulated time 0 is this date (2025-01-01 00:00:00 UTC); see the module docstring.
 SIM_EPOCH_UNIX_S = 1_735_689_600
-SIM_EPOCH_UNIX_US = SIM_EPOCH_UNIX_S * 1_000_000
+SIM_EPOCH_UNIX_US = SIM_EPOCH_UNIX_S * US_PER_S
 #: The MAVLink signing epoch, 2015-01-01 00:00:00 UTC, and the timestamp tick.
 SIGNING_EPOCH_UNIX_S = 1_420_070_400
 SIGNING_TICK_US = 10
-SIGNING_SIM_EPOCH_TICKS = (SIM_EPOCH_UNIX_S - SIGNING_EPOCH_UNIX_S) * 1_000_000 // SIGNING_TICK_US
-SIGNING_KEY_LEN_BYTES = 32
+SIGNING_SIM_EPOCH_TICKS = (SIM_EPOCH_UNIX_S - SIGNING_EPOCH_UNIX_S) * US_PER_S // SIGNING_TICK_US
 #: Bytes of the signature block: link id (1), timestamp (6), signature (6).
 _SIGNATURE_LINK_ID_FROM_END = _mav.MAVLINK_SIGNATURE_BLOCK_LEN
 _SIGNATURE_TIMESTAMP_FROM_END = 12
@@ -87,11 +90,9 @@ MAX_DATAGRAMS_PER_RECEIVE = 1024
 MAX_PEERS = 16
 MAX_PARSERS = 32
 #: The tlog is flushed at least this often (simulated time) so a killed process loses little.
-TLOG_FLUSH_INTERVAL_US = 1_000_000
+TLOG_FLUSH_INTERVAL_US = US_PER_S  # 1 s
 _TLOG_TIMESTAMP = struct.Struct(">Q")
 
-MAVLINK_ID_MIN = 1
-MAVLINK_ID_MAX = 255
 LINK_ID_MAX = 255
 #: The header's sequence number is a uint8 that wraps.
 SEQ_MODULUS = 256
@@ -152,16 +153,16 @@ class MavlinkEndpoint:
                  signing_key: bytes | None = None,
                  allow_unsigned: Callable[[int], bool] | None = None,
                  tlog_path: Path | None = None, link_id: int = 0) -> None:
-        for name, value, lowest, highest in (("system_id", system_id, MAVLINK_ID_MIN, MAVLINK_ID_MAX),
-                                             ("component_id", component_id, MAVLINK_ID_MIN, MAVLINK_ID_MAX),
+        for name, value, lowest, highest in (("system_id", system_id, SOURCE_SYSTEM_MIN, MAVLINK_ID_MAX),
+                                             ("component_id", component_id, SOURCE_SYSTEM_MIN, MAVLINK_ID_MAX),
                                              ("link_id", link_id, 0, LINK_ID_MAX)):
             if isinstance(value, bool) or not isinstance(value, int) or not lowest <= value <= highest:
                 raise ValueError(f"{name} must be an int in {lowest}..{highest}, got {value!r}")
         if signing_key is not None and (not isinstance(signing_key, bytes)
-                                        or len(signing_key) != SIGNING_KEY_LEN_BYTES):
-            raise ValueError(f"signing_key must be {SIGNING_KEY_LEN_BYTES} bytes or None")
+                                        or len(signing_key) != SIGNING_KEY_BYTES):
+            raise ValueError(f"signing_key must be {SIGNING_KEY_BYTES} bytes or None")
         if bind_address is None:
-            bind_address = (LOOPBACK_HOST, VEHICLE_PORT_BASE + system_id)
+            bind_address = (LOOPBACK_HOST, mavlink_port(system_id))
         bind_address = _check_loopback(bind_address, "bind_address")
         self.gcs_address = None if gcs_address is None else _check_loopback(gcs_address, "gcs_address")
         self.system_id = system_id

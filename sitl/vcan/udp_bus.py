@@ -48,6 +48,8 @@ from typing import Any
 import can
 from can.bus import BusABC, CanProtocol
 
+from messages.ports import PORT_MAX, PORT_MIN
+
 __all__ = [
     "LoopbackUdpBus",
     "BROADCAST_ADDRESS",
@@ -82,8 +84,6 @@ _FD_VALID_LENGTHS = frozenset(range(9)) | {12, 16, 20, 24, 32, 48, 64}
 _EXTENDED_ID_LIMIT = 1 << 29
 _STANDARD_ID_LIMIT = 1 << 11
 _U32_LIMIT = 1 << 32
-_PORT_MIN = 1
-_PORT_MAX = 65535
 _MAX_DATAGRAM_BYTES = HEADER.size + FD_MAX_DATA_BYTES
 #: large enough that a burst of thousands of frames waits in the kernel rather than being lost
 DEFAULT_RCVBUF_REQUEST_BYTES = 4 * 1024 * 1024
@@ -101,8 +101,8 @@ def _parse_port(channel: Any) -> int:
         port = int(channel.strip())
     else:
         raise ValueError(f"udp_loopback channel must be a UDP port number (int or numeric str), got {channel!r}")
-    if not _PORT_MIN <= port <= _PORT_MAX:
-        raise ValueError(f"udp_loopback channel {port} is not a UDP port in [{_PORT_MIN}, {_PORT_MAX}]")
+    if not PORT_MIN <= port <= PORT_MAX:
+        raise ValueError(f"udp_loopback channel {port} is not a UDP port in [{PORT_MIN}, {PORT_MAX}]")
     return port
 
 
