@@ -6,7 +6,7 @@ heading, the signed curvature and the segment, and, for a position, the closest 
 the signed cross-track distance.
 
 Frames and signs: local NED, north is x and east is y; headings are measured from north,
-clockwise positive, wrapped to [-pi, pi]; curvature is positive for a right (clockwise)
+clockwise positive, wrapped to (-pi, pi]; curvature is positive for a right (clockwise)
 turn; cross-track is positive to the right of the path direction.
 
 Construction (:func:`build_path`): straight legs join consecutive waypoints; each interior
@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+
+from messages.angles import wrap_angle_rad
 
 #: Segments (and fillet overhangs) shorter than this are treated as zero length.
 DEGENERATE_LENGTH_M = 1e-6
@@ -40,13 +42,7 @@ COLLINEAR_ANGLE_RAD = 1e-9
 #: U-turn plus a lane) so that the search cannot jump across lanes.
 DEFAULT_SEARCH_WINDOW_M = 10.0
 
-_TWO_PI = 2.0 * math.pi
 _MAX_MERGED_SWEEP_RAD = math.pi + 1e-9
-
-
-def wrap_angle_rad(angle_rad: float) -> float:
-    """Wrap an angle to [-pi, pi]."""
-    return math.remainder(angle_rad, _TWO_PI)
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,7 +263,7 @@ def build_path(waypoints_ne_m: Sequence[tuple[float, float]],
         raise ValueError(f"a path needs at least 2 waypoints, got {n_wp}")
     if len(radii) != n_wp:
         raise ValueError(f"{n_wp} waypoints but {len(radii)} turn radii")
-    for i, ((pn, pe), r) in enumerate(zip(wps, radii)):
+    for i, ((pn, pe), r) in enumerate(zip(wps, radii, strict=True)):
         if not (math.isfinite(pn) and math.isfinite(pe)):
             raise ValueError(f"waypoint {i} is not finite: ({pn}, {pe})")
         if not (math.isfinite(r) and r >= 0.0):

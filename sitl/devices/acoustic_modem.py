@@ -36,14 +36,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
+from messages.units import US_PER_S
 from sitl.acoustic.medium import AcousticMedium, Delivery
 
-US_PER_S = 1_000_000
 DEFAULT_QUEUE_LIMIT_FRAMES = 8
 DEFAULT_BACKOFF_MIN_S = 0.1
 DEFAULT_BACKOFF_MAX_S = 1.0

@@ -43,10 +43,12 @@ import struct
 import sys
 import threading
 import time
-from typing import Any, Optional
+from typing import Any
 
 import can
 from can.bus import BusABC, CanProtocol
+
+from messages.ports import PORT_MAX, PORT_MIN
 
 __all__ = [
     "LoopbackUdpBus",
@@ -82,8 +84,6 @@ _FD_VALID_LENGTHS = frozenset(range(9)) | {12, 16, 20, 24, 32, 48, 64}
 _EXTENDED_ID_LIMIT = 1 << 29
 _STANDARD_ID_LIMIT = 1 << 11
 _U32_LIMIT = 1 << 32
-_PORT_MIN = 1
-_PORT_MAX = 65535
 _MAX_DATAGRAM_BYTES = HEADER.size + FD_MAX_DATA_BYTES
 #: large enough that a burst of thousands of frames waits in the kernel rather than being lost
 DEFAULT_RCVBUF_REQUEST_BYTES = 4 * 1024 * 1024
@@ -101,8 +101,8 @@ def _parse_port(channel: Any) -> int:
         port = int(channel.strip())
     else:
         raise ValueError(f"udp_loopback channel must be a UDP port number (int or numeric str), got {channel!r}")
-    if not _PORT_MIN <= port <= _PORT_MAX:
-        raise ValueError(f"udp_loopback channel {port} is not a UDP port in [{_PORT_MIN}, {_PORT_MAX}]")
+    if not PORT_MIN <= port <= PORT_MAX:
+        raise ValueError(f"udp_loopback channel {port} is not a UDP port in [{PORT_MIN}, {PORT_MAX}]")
     return port
 
 
@@ -162,10 +162,10 @@ class LoopbackUdpBus(BusABC):
     def __init__(
         self,
         channel: Any = None,
-        can_filters: Optional[can.typechecking.CanFilters] = None,
+        can_filters: can.typechecking.CanFilters | None = None,
         receive_own_messages: bool = False,
         rcvbuf_request_bytes: int = DEFAULT_RCVBUF_REQUEST_BYTES,
-        sender_id: Optional[int] = None,
+        sender_id: int | None = None,
         fd: bool = False,
         sim_time: bool = False,
         drop_own_in_kernel: bool = False,
@@ -231,7 +231,7 @@ class LoopbackUdpBus(BusABC):
 
     # ---- transmit -------------------------------------------------------------------------
 
-    def send(self, msg: can.Message, timeout: Optional[float] = None) -> None:
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Broadcast one frame to every bus on this channel. Raises ValueError on a bad frame."""
         if not self._open:
             raise can.CanOperationError("udp_loopback bus is shut down")
@@ -282,7 +282,7 @@ class LoopbackUdpBus(BusABC):
             self._sendto(datagram, timeout)
             self.tx_count = seq
 
-    def _sendto(self, datagram: bytes, timeout: Optional[float]) -> None:
+    def _sendto(self, datagram: bytes, timeout: float | None) -> None:
         try:
             self._sock.sendto(datagram, self._address)
             return
@@ -301,7 +301,7 @@ class LoopbackUdpBus(BusABC):
 
     # ---- receive --------------------------------------------------------------------------
 
-    def _parse(self, datagram: bytes) -> Optional[can.Message]:
+    def _parse(self, datagram: bytes) -> can.Message | None:
         """Turn one datagram into a Message, or None if it is malformed or our own echo."""
         size = len(datagram)
         if size < HEADER.size:
@@ -354,7 +354,7 @@ class LoopbackUdpBus(BusABC):
             is_rx=not own,
         )
 
-    def _recv_datagram(self, timeout: Optional[float], deadline: Optional[float]) -> Optional[bytes]:
+    def _recv_datagram(self, timeout: float | None, deadline: float | None) -> bytes | None:
         """One datagram, waiting at most until ``deadline`` (monotonic s); None on timeout."""
         if not self._open:
             raise can.CanOperationError("udp_loopback bus is shut down")
@@ -375,7 +375,7 @@ class LoopbackUdpBus(BusABC):
             if not readable:
                 return None
 
-    def _recv_internal(self, timeout: Optional[float]) -> tuple[Optional[can.Message], bool]:
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             datagram = self._recv_datagram(timeout, deadline)
