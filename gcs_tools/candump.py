@@ -23,7 +23,7 @@ from typing import Optional, Sequence, TextIO
 
 import can
 
-from messages.dronecan_codec import TransferDecoder, describe
+from messages.dronecan import TransferDecoder, describe
 
 __all__ = ["format_candump_line", "run", "main"]
 

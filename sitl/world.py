@@ -43,7 +43,7 @@ from typing import Callable
 import can
 import numpy as np
 
-from messages import dronecan_codec as codec
+from messages import dronecan as codec
 from messages import lockstep as ls
 from sitl.devices.esc import EscNode
 from sitl.devices.nav_sensors import NavSensorSuite

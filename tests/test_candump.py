@@ -11,7 +11,7 @@ import can
 import pytest
 
 from gcs_tools.candump import format_candump_line, run
-from messages import dronecan_codec as dc
+from messages import dronecan as dc
 from sitl.vcan import LoopbackUdpBus
 
 from .vcan_ports import port  # noqa: F401 (a fixture)

@@ -1,4 +1,4 @@
-"""Tests of the DroneCAN framing and codec (messages.dronecan_codec), against dronecan itself."""
+"""Tests of the DroneCAN compiler, transport and codec (messages.dronecan), against dronecan itself."""
 
 from __future__ import annotations
 
@@ -10,9 +10,13 @@ import dronecan
 import pytest
 from dronecan import transport as T
 from dronecan.dsdl.common import crc16_from_bytes
-from dronecan.dsdl.parser import CompoundType
+from dronecan.dsdl.parser import CompoundType, PrimitiveType
 
-from messages import dronecan_codec as dc
+from messages import dronecan as dc
+from messages.dronecan import dsdl_compiler as compiler
+from messages.dronecan import transport
+
+from .dronecan_reference import dronecan_body, dronecan_decode, dronecan_frames, from_dronecan, to_dronecan
 
 RAW_COMMAND_DTID = 1030
 ESC_STATUS_DTID = 1034
@@ -35,7 +39,7 @@ def with_timestamp(frames: list[can.Message], t_s: float) -> list[can.Message]:
 
 def reference_frames(payload, node: int, tid: int, priority: int) -> list[tuple[int, bytes]]:
     """dronecan.transport.Transfer's framing of the same message."""
-    ref = T.Transfer(transfer_id=tid, source_node_id=node, payload=dc.to_dronecan(payload), transfer_priority=priority)
+    ref = T.Transfer(transfer_id=tid, source_node_id=node, payload=to_dronecan(payload), transfer_priority=priority)
     return [(f.message_id, bytes(f.bytes)) for f in ref.to_frames()]
 
 
@@ -125,19 +129,46 @@ def test_transfer_id_wraps_modulo_32() -> None:
     assert dc.next_transfer_id(30) == 31 and dc.next_transfer_id(31) == 0
 
 
+def test_transport_reassembles_bytes_of_any_type_it_is_given_a_crc_seed_for() -> None:
+    seed, dtid = 0x1234, 500
+
+    class Known:
+        transfer_crc_seed = seed
+
+    class Collect(transport.Reassembler[tuple]):
+        def _deliver(self, t_s, source, data_type_id, data_type, transfer_id, priority, body):
+            return bytes(body), source, data_type_id, transfer_id
+
+    reassembler = Collect(lambda d: Known() if d == dtid else None, max_transfer_bytes=64)
+    for body in (b"", bytes(range(7)), bytes(range(8)), bytes(range(40))):
+        frames = transport.encode_frames(body, dtid, seed, 5, 3, dc.PRIORITY_MEDIUM, 1.0)
+        assert len(frames) == (1 if len(body) <= 7 else -(-(len(body) + 2) // 7))
+        out = [t for t in map(reassembler.feed, frames) if t is not None]
+        assert out == [(body, 5, dtid, 3)]
+    # Another seed is another CRC; a type without one is unknown.
+    for f in transport.encode_frames(bytes(20), dtid, seed ^ 1, 5, 4, dc.PRIORITY_MEDIUM, 1.0):
+        reassembler.feed(f)
+    reassembler.feed(transport.encode_frames(b"\x01", dtid + 1, seed, 5, 4, dc.PRIORITY_MEDIUM, 1.0)[0])
+    assert reassembler.rejected == {"bad_crc": 1, "unknown_data_type": 1}
+    # Longer than the bound given: dropped as it grows.
+    for f in transport.encode_frames(bytes(70), dtid, seed, 5, 5, dc.PRIORITY_MEDIUM, 1.0):
+        assert reassembler.feed(f) is None
+    assert reassembler.rejected["too_long"] == 1
+
+
 # ---- the compiled codec against dronecan, over every message type ----------------------
 
 
 def random_value(spec, rng: random.Random):
-    if isinstance(spec, dc._Primitive):
-        if spec.kind == dc.PrimitiveType.KIND_FLOAT:
+    if isinstance(spec, compiler.PrimitiveSpec):
+        if spec.kind == PrimitiveType.KIND_FLOAT:
             if spec.bitlen == 16 and rng.random() < 0.5:
-                return dc._F16.unpack(rng.getrandbits(16).to_bytes(2, "little"))[0]  # incl. NaN, inf
+                return T.f32_from_f16(rng.getrandbits(16))  # incl. NaN, inf
             return rng.uniform(-1e5, 1e5)  # beyond float16 range too: saturation
-        if spec.kind == dc.PrimitiveType.KIND_BOOLEAN:
+        if spec.kind == PrimitiveType.KIND_BOOLEAN:
             return rng.random() < 0.5
         return rng.randint(int(spec.low), int(spec.high))
-    if isinstance(spec, dc._Array):
+    if isinstance(spec, compiler.ArraySpec):
         n = rng.randint(0, spec.max_size) if spec.dynamic else spec.max_size
         return [random_value(spec.item, rng) for _ in range(n)]
     obj = spec.cls()
@@ -153,7 +184,8 @@ def same(a, b) -> bool:
     if isinstance(a, list):
         return isinstance(b, list) and len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
     if isinstance(a, dc.DsdlPayload):
-        return type(a) is type(b) and all(same(getattr(a, n), getattr(b, n)) for n in a._field_names)
+        return type(a) is type(b) and all(same(x, y) for (_, x), (_, y) in
+                                          zip(compiler.payload_fields(a), compiler.payload_fields(b)))
     return a == b
 
 
@@ -168,7 +200,7 @@ def test_compiled_codec_matches_dronecan_for_every_message_type() -> None:
     rng = random.Random(FUZZ_SEED)
     compiled = 0
     for dtype in message_types():
-        codec = dc._compile_compound(dtype)
+        codec = compiler.compile_compound(dtype)
         if codec is None:
             continue
         compiled += 1
@@ -176,38 +208,42 @@ def test_compiled_codec_matches_dronecan_for_every_message_type() -> None:
             payload = random_value(codec, rng)
             tid = trial % dc.TRANSFER_ID_MODULO
             frames = dc.encode_broadcast(payload, 42, tid, dc.PRIORITY_MEDIUM, 1.0)
-            ref = T.Transfer(transfer_id=tid, source_node_id=42, payload=dc.to_dronecan(payload),
+            ref = T.Transfer(transfer_id=tid, source_node_id=42, payload=to_dronecan(payload),
                              transfer_priority=dc.PRIORITY_MEDIUM).to_frames()
             assert [(f.arbitration_id, bytes(f.data)) for f in frames] == [(r.message_id, bytes(r.bytes)) for r in ref], dtype.full_name
             decoder = dc.TransferDecoder()
             (decoded,) = feed_all(decoder, frames)
             theirs = T.Transfer()
             theirs.from_frames(ref)
-            assert same(decoded.payload, dc.from_dronecan(theirs.payload)), dtype.full_name
+            assert same(decoded.payload, from_dronecan(theirs.payload)), dtype.full_name
     assert compiled >= 90  # all but the few with unions
 
 
-def test_types_with_unions_go_through_dronecan_objects() -> None:
+def test_received_types_with_unions_are_read_with_dronecan_objects() -> None:
     indication_type = dronecan.TYPENAMES["uavcan.protocol.enumeration.Indication"]
-    assert dc._compile_compound(indication_type) is None
+    assert compiler.compile_compound(indication_type) is None
     with pytest.raises(ValueError):
         dc.payload_class("uavcan.protocol.enumeration.Indication")
     msg = indication_type(parameter_name="THR_MAX")
     msg.value.integer_value = 5
-    frames = dc.encode_broadcast(msg, 42, 1, dc.PRIORITY_LOW, 1.0)
-    ref = T.Transfer(transfer_id=1, source_node_id=42, payload=msg, transfer_priority=dc.PRIORITY_LOW).to_frames()
-    assert [bytes(f.data) for f in frames] == [bytes(r.bytes) for r in ref]
+    frames = dronecan_frames(msg, 42, 1, dc.PRIORITY_LOW, 1.0)
+    assert len(frames) > 1  # so the transfer CRC is checked too
     (decoded,) = feed_all(dc.TransferDecoder(), frames)
     assert decoded.payload.parameter_name.decode() == "THR_MAX"
     assert "integer_value=5" in dc.describe(decoded)
+    # The transport frames any body as dronecan does, whatever made the bytes.
+    ours = transport.encode_frames(dronecan_body(msg), indication_type.default_dtid, indication_type.base_crc,
+                                   42, 1, dc.PRIORITY_LOW, 1.0)
+    assert [(f.arbitration_id, bytes(f.data)) for f in ours] == [(f.arbitration_id, bytes(f.data)) for f in frames]
 
 
-def test_dronecan_objects_encode_like_payload_classes() -> None:
+def test_the_encoder_takes_only_compiled_payloads() -> None:
     ours = dc.esc_status(0, 500, 16.0, 2.0, 310.0, 20, 0)
-    theirs = dc.to_dronecan(ours)
-    assert [bytes(f.data) for f in dc.encode_broadcast(theirs, 21, 5, 16, 1.0)] == [
-        bytes(f.data) for f in dc.encode_broadcast(ours, 21, 5, 16, 1.0)]
-    assert dc.from_dronecan(theirs) == ours
+    theirs = to_dronecan(ours)
+    with pytest.raises(ValueError):
+        dc.encode_broadcast(theirs, 21, 5, 16, 1.0)  # type: ignore[arg-type]
+    assert from_dronecan(theirs) == ours
+    assert from_dronecan(dronecan_decode(dc.encode_broadcast(ours, 21, 5, 16, 1.0))) == ours
 
 
 def test_crc_matches_dronecan() -> None:
@@ -224,7 +260,7 @@ def test_float16_rounding_matches_libuavcan() -> None:
     values = [0.0, -0.0, 1.0, 65504.0, 65519.0, 65520.0, 1e-8, 6.1e-5, 5.96e-8, math.inf, -math.inf, math.nan]
     values += [rng.uniform(-70000.0, 70000.0) for _ in range(500)] + [rng.uniform(-1.0, 1.0) for _ in range(500)]
     for v in values:
-        assert dc._f16_bits(v) == T.f16_from_f32(v), v
+        assert compiler.float16_bits(v) == T.f16_from_f32(v), v
 
 
 # ---- garbage is counted and never raises ---------------------------------------------------
@@ -282,7 +318,7 @@ def test_wrong_lengths_are_counted() -> None:
     decoder.feed(frame(message_id(RAW_COMMAND_DTID, 10), b"\x01\xc1"))
     # Status with a spare 7 bytes at the end, correct CRC.
     body = bytes(14) + bytes(7)
-    crc = dc.crc16_ccitt(body, dc._type_info(ESC_STATUS_DTID).base_crc)
+    crc = dc.crc16_ccitt(body, dronecan.DATATYPES[(ESC_STATUS_DTID, CompoundType.KIND_MESSAGE)].base_crc)
     stream = bytes((crc & 0xFF, crc >> 8)) + body
     chunks = [stream[i:i + 7] for i in range(0, len(stream), 7)]
     tails = [0x80 | 2] + [(0x20 if i % 2 else 0) | 2 for i in range(1, len(chunks))]

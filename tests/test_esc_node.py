@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from messages import dronecan_codec as codec
+from messages import dronecan as codec
 from sitl.devices.esc import EscNode, EscParams, US_PER_S
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams
 

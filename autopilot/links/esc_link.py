@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import can
 
-from messages import dronecan_codec as codec
+from messages import dronecan as codec
 
 ESC_STATUS_TYPE = "uavcan.equipment.esc.Status"
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import can
 
-from messages import dronecan_codec as codec
+from messages import dronecan as codec
 
 US_PER_S = 1_000_000
 RAW_COMMAND_DATA_TYPE = "uavcan.equipment.esc.RawCommand"

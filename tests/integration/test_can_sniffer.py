@@ -14,7 +14,7 @@ import can
 import dronecan
 import dronecan.transport as T
 
-from messages.dronecan_codec import AUTOPILOT_NODE_ID, ESC_NODE_IDS
+from messages.dronecan import AUTOPILOT_NODE_ID, ESC_NODE_IDS
 from sitl.fleet import run_fleet
 
 from .fleet_helpers import scenario
