@@ -7,7 +7,9 @@ Reads:  every frame on CHANNEL of python-can interface INTERFACE (default udp_lo
         the channel is the UDP port; ``-i socketcan vcan0`` works where the kernel has it).
 Writes: one line per frame to stdout in can-utils candump's own layout
         (``  42001  1404060A   [5]  E8 0C C3 80 C7``); with --decode the DroneCAN reading of
-        each completed transfer beside the frame that completes it; with --log FILE the
+        each completed transfer beside the frame that completes it (any message type of
+        dronecan's DSDL: esc RawCommand and Status, actuator ArrayCommand and Status,
+        NodeStatus, ...; what does not decode is counted by reason); with --log FILE the
         candump .log format through python-can's CanutilsLogWriter (readable by can-utils and
         ``can.LogReader``); a summary (frames, transfers, rejects) to stderr on exit.
 Parameters: -n COUNT stops after COUNT frames; --timeout S stops after S s with no frame;

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import math
 import subprocess
 import sys
 import threading
@@ -126,6 +127,39 @@ def test_garbage_is_summarised_as_rejects(port: int) -> None:
     rc, lines, err = send_and_sniff(port, frames, ["--decode"])
     assert rc == 0 and len(lines) == 2
     assert "not_extended=1" in err and "unknown_data_type=1" in err
+
+
+PAN_NODE = 30
+
+
+def actuator_traffic() -> list[can.Message]:
+    """A pan axis' bus: a position ArrayCommand, then the actuator's Status with unknowns (NaN)."""
+    frames = dc.encode_broadcast(dc.actuator_array_command([(0, dc.COMMAND_TYPE_POSITION, 0.5)]),
+                                 dc.AUTOPILOT_NODE_ID, 2, dc.PRIORITY_ACTUATOR_COMMAND, 3.0)
+    status = dc.actuator_status(0, 0.25, math.nan, math.nan, dc.POWER_RATING_PCT_UNKNOWN)
+    return frames + dc.encode_broadcast(status, PAN_NODE, 6, dc.PRIORITY_ACTUATOR_STATUS, 3.05)
+
+
+def test_run_decodes_actuator_messages(port: int) -> None:
+    frames = actuator_traffic()
+    rc, lines, err = send_and_sniff(port, frames, ["--decode"])
+    assert rc == 0 and len(lines) == len(frames) == 3
+    assert lines[0].endswith("uavcan.equipment.actuator.ArrayCommand src=10 "
+                             "commands=[{actuator_id=0, command_type=1, command_value=0.5}]")
+    assert "uavcan." not in lines[1]
+    assert lines[2].endswith("uavcan.equipment.actuator.Status src=30 actuator_id=0 position=0.25 "
+                             "force=nan speed=nan power_rating_pct=127")
+    assert "3 frames, 2 transfers" in err and "rejected: none" in err
+
+
+def test_actuator_garbage_is_summarised_as_rejects(port: int) -> None:
+    command, status_start, status_end = actuator_traffic()
+    # An ArrayCommand cut to 3 bytes (no whole command), and a Status with a corrupted byte.
+    command.data = bytes(command.data[:3]) + bytes(command.data[-1:])
+    status_end.data = bytes((status_end.data[0] ^ 0xFF,)) + bytes(status_end.data[1:])
+    rc, lines, err = send_and_sniff(port, [command, status_start, status_end], ["--decode"])
+    assert rc == 0 and len(lines) == 3 and not any("uavcan." in line for line in lines)
+    assert "0 transfers" in err and "bad_crc=1" in err and "wrong_length=1" in err
 
 
 def test_timeout_ends_a_quiet_run(port: int) -> None:

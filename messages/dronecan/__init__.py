@@ -12,14 +12,31 @@ The package has one module per concern, and this namespace gathers their public 
 - ``transport``: CAN ids, framing, multi-frame reassembly and the transfer CRC (bytes <->
   frames), with every rejected frame counted by reason;
 - ``broadcast``: the two joined (``encode_broadcast``, ``TransferDecoder``, ``describe``);
-- ``node``, ``esc``: constructors, ranges, node ids and priorities of the messages the
-  stack sends (NodeStatus; esc RawCommand and Status).
+- ``node``, ``esc``, ``actuator``: constructors, ranges, node ids and priorities of the
+  messages the stack sends (NodeStatus; esc RawCommand and Status; actuator ArrayCommand
+  and Status).
 
 dronecan's node stack is not used: the node logic (transfer ids, NodeStatus) is the callers'.
 """
 
 from __future__ import annotations
 
+from .actuator import (
+    ACTUATOR_COMMANDS_MAX_LEN,
+    ACTUATOR_STATUS_TYPE_NAME,
+    ARRAY_COMMAND_TYPE_NAME,
+    COMMAND_TYPE_FORCE,
+    COMMAND_TYPE_POSITION,
+    COMMAND_TYPE_PWM,
+    COMMAND_TYPE_SPEED,
+    COMMAND_TYPE_UNITLESS,
+    POWER_RATING_PCT_UNKNOWN,
+    PRIORITY_ACTUATOR_COMMAND,
+    PRIORITY_ACTUATOR_STATUS,
+    ActuatorCommand,
+    actuator_array_command,
+    actuator_status,
+)
 from .broadcast import MAX_TRANSFER_BYTES, DecodedTransfer, Payload, TransferDecoder, describe, encode_broadcast
 from .dsdl_compiler import DsdlPayload, payload_class
 from .esc import (
@@ -102,4 +119,19 @@ __all__ = [
     "PRIORITY_ESC_STATUS",
     "raw_command",
     "esc_status",
+    # actuator
+    "ARRAY_COMMAND_TYPE_NAME",
+    "ACTUATOR_STATUS_TYPE_NAME",
+    "ACTUATOR_COMMANDS_MAX_LEN",
+    "COMMAND_TYPE_UNITLESS",
+    "COMMAND_TYPE_POSITION",
+    "COMMAND_TYPE_FORCE",
+    "COMMAND_TYPE_SPEED",
+    "COMMAND_TYPE_PWM",
+    "POWER_RATING_PCT_UNKNOWN",
+    "PRIORITY_ACTUATOR_COMMAND",
+    "PRIORITY_ACTUATOR_STATUS",
+    "ActuatorCommand",
+    "actuator_array_command",
+    "actuator_status",
 ]
