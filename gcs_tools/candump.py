@@ -20,7 +20,9 @@ Parameters: -n COUNT stops after COUNT frames; --timeout S stops after S s with 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 from typing import Optional, Sequence, TextIO
 
 import can
@@ -118,17 +120,33 @@ def run(
         except (can.CanError, ValueError, OSError, NotImplementedError) as exc:
             print(f"candump: cannot open {args.interface} channel {args.channel}: {exc}", file=err)
             return 1
+    stop = _StopRequest()
+    stop.install()  # before the line below: a script may signal as soon as it reads it
     # Tools that start a sniffer (tests, scripts) wait for this line before making traffic.
     print(f"candump: listening on {getattr(bus, 'channel_info', args.channel)}", file=err, flush=True)
     decoder = TransferDecoder() if args.decode else None
     writer = can.CanutilsLogWriter(args.log, channel=args.channel) if args.log else None
     frames = 0
     seen_extended = False
-    try:
-        while args.count is None or frames < args.count:
-            msg = bus.recv(timeout=args.timeout)
-            if msg is None:
+    def frames_until_stopped():
+        """Frames until -n/--timeout, then on Ctrl-C or SIGTERM those the kernel already
+        holds for us, so that stopping a sniffer behind a fast fleet loses none of them."""
+        while not stop.requested:
+            try:
+                stop.waiting = True
+                msg = bus.recv(timeout=args.timeout)
+            except KeyboardInterrupt:
                 break
+            finally:
+                stop.waiting = False
+            if msg is None:
+                return
+            yield msg
+        while (msg := bus.recv(timeout=0.0)) is not None:
+            yield msg
+
+    try:
+        for msg in frames_until_stopped() if args.count != 0 else ():
             frames += 1
             seen_extended = seen_extended or msg.is_extended_id
             frame = _frame_text(msg, seen_extended)
@@ -141,11 +159,14 @@ def run(
             out.flush()
             if writer is not None:
                 writer.on_message_received(msg)
+            if args.count is not None and frames >= args.count:
+                break
     except KeyboardInterrupt:
         pass
     except BrokenPipeError:
         pass  # the reader of our output went away (| head); nothing left to tell it
     finally:
+        stop.restore()
         if writer is not None:
             writer.stop()
         if owns_bus:
@@ -159,6 +180,34 @@ def run(
         summary += f", malformed datagrams: {bus_rejects}"
     print(summary, file=err)
     return 0
+
+
+class _StopRequest:
+    """Ctrl-C or SIGTERM: interrupt a blocking read at once, or else end after this frame.
+
+    A sniffer started in the background of a non-interactive shell ignores SIGINT, so
+    SIGTERM is how scripts stop it. Only the main thread may install handlers.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.waiting = False
+        self._previous: dict[int, object] = {}
+
+    def install(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGTERM, signal.SIGINT):
+                self._previous[signum] = signal.signal(signum, self._on_signal)
+
+    def restore(self) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _on_signal(self, signum: int, frame: object) -> None:
+        self.requested = True
+        if self.waiting:
+            raise KeyboardInterrupt
 
 
 def main() -> None:

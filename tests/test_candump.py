@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import math
+import signal
 import subprocess
 import sys
 import threading
@@ -15,7 +16,7 @@ from gcs_tools.candump import format_candump_line, run
 from messages import dronecan as dc
 from sitl.vcan import LoopbackUdpBus
 
-from .vcan_ports import port  # noqa: F401 (a fixture)
+from .vcan_ports import pick_port, port  # noqa: F401 (port is a fixture)
 
 RECV_TIMEOUT_S = 2.0
 THREAD_WAIT_S = 5.0
@@ -213,3 +214,26 @@ def test_bad_arguments_give_an_error_status() -> None:
 def test_module_runs_as_a_program() -> None:
     done = subprocess.run([sys.executable, "-m", "gcs_tools.candump", "--help"], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0 and "--decode" in done.stdout
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_candump_stops_cleanly_on_sigterm_and_sigint_keeping_what_it_received(tmp_path, signum):
+    """A background sniffer ignores SIGINT from a non-interactive shell, so SIGTERM must
+    stop it as Ctrl-C does: every frame already sent is logged and the summary printed."""
+    port = pick_port(f"candump-signal-{signum}")
+    log_path = tmp_path / "sniffed.log"
+    proc = subprocess.Popen([sys.executable, "-m", "gcs_tools.candump", str(port), "--log", str(log_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr.readline().startswith("candump: listening on")
+        frames_sent = 50
+        with can.Bus(interface="udp_loopback", channel=port) as bus:
+            for k in range(frames_sent):
+                bus.send(can.Message(arbitration_id=0x100 + k, data=bytes([k]), timestamp=float(k)))
+        proc.send_signal(signum)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, stderr
+    assert f"candump: {frames_sent} frames" in stderr
+    assert len(list(can.LogReader(str(log_path)))) == frames_sent

@@ -1,4 +1,4 @@
-"""Issue 2 acceptance: a sniffer on a running vehicle's bus sees the DroneCAN schedule.
+"""A sniffer on a running vehicle's bus sees the DroneCAN schedule.
 
 The sniffer is the real tool (``python -m gcs_tools.candump``) in its own process, on
 vehicle 1's bus while the fleet runs; its ``.log`` is read back with python-can and every
@@ -7,6 +7,7 @@ transfer in it is reassembled and decoded by dronecan's own transport code, not 
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 
@@ -22,14 +23,17 @@ from .fleet_helpers import scenario
 RUN_S = 40.0
 RAW_COMMAND_RATE_HZ = 20.0
 RATE_TOLERANCE = 0.05
-SNIFFER_IDLE_EXIT_S = 3.0
+#: generous: only there so that a broken sniffer cannot hang the suite
+SNIFFER_STOP_TIMEOUT_S = 60.0
 SNIFFER_START_TIMEOUT_S = 30.0
 
 
 def _start_sniffer(port: int, log_path) -> subprocess.Popen:
+    # No idle timeout: on a loaded machine the fleet may take longer to send its first
+    # frame than any idle limit; the test stops the sniffer with SIGTERM when the run ends.
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs_tools.candump", str(port), "-t", "--decode",
-         "--log", str(log_path), "--timeout", str(SNIFFER_IDLE_EXIT_S)],
+         "--log", str(log_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ready = proc.stderr.readline()  # blocks until the bus is open
     assert ready.startswith("candump: listening on"), ready
@@ -58,7 +62,8 @@ def test_sniffer_sees_raw_command_at_its_rate_and_every_esc_reporting(tmp_path):
     sniffer = _start_sniffer(port, log_path)
     try:
         run_fleet(sc, tmp_path / "run", quiet=True)
-        stdout, stderr = sniffer.communicate(timeout=60)
+        sniffer.send_signal(signal.SIGTERM)
+        stdout, stderr = sniffer.communicate(timeout=SNIFFER_STOP_TIMEOUT_S)
     finally:
         sniffer.kill()
     assert sniffer.returncode == 0, stderr
