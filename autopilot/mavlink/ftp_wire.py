@@ -1,0 +1,183 @@
+"""MAVLink FTP wire format (https://mavlink.io/en/services/ftp.html): the payload of
+FILE_TRANSFER_PROTOCOL (message 110), its opcodes and NAK codes, and the protocol's CRC-32.
+
+Reads:  FILE_TRANSFER_PROTOCOL messages (``frame_of``); files on disk (``file_crc32``).
+Writes: FILE_TRANSFER_PROTOCOL messages (``ftp_message``); nothing is sent from here.
+Parameters: none; the wire sizes are the constants below, the opcode and error numbers come
+        from the generated dialect (MAV_FTP_OPCODE, MAV_FTP_ERR) and are not re-declared.
+
+The 251-byte payload is a 12-byte little-endian header (seq u16, session u8, opcode u8,
+size u8, req_opcode u8, burst_complete u8, padding u8, offset u32) and up to 239 data bytes.
+The server (ftp_server.py) and the vehicle-to-vehicle client (ftp_client.py) share this
+module, so both ends encode the header the same way.
+
+CRC-32 as CalcFileCRC32 reports it (ArduPilot's ``crc_crc32``, PX4, MAVSDK): the reflected
+polynomial 0xEDB88320 with initial value 0 and no final XOR.  zlib's crc32 is the same
+register arithmetic with the initial value and the result both inverted, so
+``mavftp_crc32(data, crc) == ~zlib.crc32(data, ~crc)``; that identity gives the C speed of
+zlib, and tests/test_ftp_wire.py checks it against a bit-by-bit implementation.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from messages.dialect import load
+
+mav = load()
+
+#: Bytes of the FILE_TRANSFER_PROTOCOL payload field.
+PAYLOAD_BYTES = 251
+#: seq, session, opcode, size, req_opcode, burst_complete, padding, offset.
+HEADER = struct.Struct("<HBBBBBxI")
+HEADER_BYTES = HEADER.size
+#: Data bytes after the header (251 - 12).
+MAX_DATA_BYTES = PAYLOAD_BYTES - HEADER_BYTES
+#: seq is a u16 and wraps.
+SEQ_MODULO = 1 << 16
+#: session is a u8.
+SESSION_MODULO = 1 << 8
+#: offset and the file sizes the protocol carries are u32.
+MAX_OFFSET = (1 << 32) - 1
+#: MAVLink target_network: 0 is the local network, the only one this stack has.
+TARGET_NETWORK_LOCAL = 0
+
+_CRC_MASK = 0xFFFFFFFF
+_CRC_BLOCK_BYTES = 1 << 16
+
+# Opcodes (requests, then the two replies).
+OP_NONE = mav.MAV_FTP_OPCODE_NONE
+OP_TERMINATE_SESSION = mav.MAV_FTP_OPCODE_TERMINATESESSION
+OP_RESET_SESSIONS = mav.MAV_FTP_OPCODE_RESETSESSION
+OP_LIST_DIRECTORY = mav.MAV_FTP_OPCODE_LISTDIRECTORY
+OP_OPEN_FILE_RO = mav.MAV_FTP_OPCODE_OPENFILERO
+OP_READ_FILE = mav.MAV_FTP_OPCODE_READFILE
+OP_CREATE_FILE = mav.MAV_FTP_OPCODE_CREATEFILE
+OP_WRITE_FILE = mav.MAV_FTP_OPCODE_WRITEFILE
+OP_REMOVE_FILE = mav.MAV_FTP_OPCODE_REMOVEFILE
+OP_CREATE_DIRECTORY = mav.MAV_FTP_OPCODE_CREATEDIRECTORY
+OP_REMOVE_DIRECTORY = mav.MAV_FTP_OPCODE_REMOVEDIRECTORY
+OP_OPEN_FILE_WO = mav.MAV_FTP_OPCODE_OPENFILEWO
+OP_TRUNCATE_FILE = mav.MAV_FTP_OPCODE_TRUNCATEFILE
+OP_RENAME = mav.MAV_FTP_OPCODE_RENAME
+OP_CALC_FILE_CRC32 = mav.MAV_FTP_OPCODE_CALCFILECRC
+OP_BURST_READ_FILE = mav.MAV_FTP_OPCODE_BURSTREADFILE
+OP_ACK = mav.MAV_FTP_OPCODE_ACK
+OP_NAK = mav.MAV_FTP_OPCODE_NAK
+
+# NAK codes (data[0] of a NAK; FailErrno carries the errno in data[1]).
+ERR_FAIL = mav.MAV_FTP_ERR_FAIL
+ERR_FAIL_ERRNO = mav.MAV_FTP_ERR_FAILERRNO
+ERR_INVALID_DATA_SIZE = mav.MAV_FTP_ERR_INVALIDDATASIZE
+ERR_INVALID_SESSION = mav.MAV_FTP_ERR_INVALIDSESSION
+ERR_NO_SESSIONS_AVAILABLE = mav.MAV_FTP_ERR_NOSESSIONSAVAILABLE
+ERR_EOF = mav.MAV_FTP_ERR_EOF
+ERR_UNKNOWN_COMMAND = mav.MAV_FTP_ERR_UNKNOWNCOMMAND
+ERR_FILE_EXISTS = mav.MAV_FTP_ERR_FILEEXISTS
+ERR_FILE_PROTECTED = mav.MAV_FTP_ERR_FILEPROTECTED
+ERR_FILE_NOT_FOUND = mav.MAV_FTP_ERR_FILENOTFOUND
+
+#: errno values travel in one byte.
+_ERRNO_MAX = 255
+
+
+@dataclass(frozen=True)
+class FtpFrame:
+    """One FILE_TRANSFER_PROTOCOL payload, decoded.  ``data`` holds the bytes after the
+    header up to ``size`` (fewer if ``size`` claims more than the payload has)."""
+
+    seq: int
+    session: int
+    opcode: int
+    size: int = 0
+    req_opcode: int = OP_NONE
+    burst_complete: bool = False
+    offset: int = 0
+    data: bytes = b""
+
+    def encode(self) -> bytes:
+        """The 251-byte payload; the data beyond ``data`` is zero (so MAVLink 2 trims it)."""
+        if len(self.data) > MAX_DATA_BYTES:
+            raise ValueError(f"FTP data is at most {MAX_DATA_BYTES} bytes, got {len(self.data)}")
+        header = HEADER.pack(self.seq % SEQ_MODULO, self.session % SESSION_MODULO, self.opcode,
+                             self.size, self.req_opcode, 1 if self.burst_complete else 0,
+                             self.offset)
+        return (header + self.data).ljust(PAYLOAD_BYTES, b"\0")
+
+    @classmethod
+    def decode(cls, payload: bytes) -> FtpFrame | None:
+        """The frame in ``payload``, or None if it is shorter than the header."""
+        raw = bytes(payload)
+        if len(raw) < HEADER_BYTES:
+            return None
+        seq, session, opcode, size, req_opcode, burst, offset = HEADER.unpack_from(raw)
+        return cls(seq, session, opcode, size, req_opcode, bool(burst), offset,
+                   raw[HEADER_BYTES:HEADER_BYTES + size])
+
+    @property
+    def nak_code(self) -> int | None:
+        """data[0] of a NAK, None for anything else or a NAK without a code."""
+        if self.opcode != OP_NAK or not self.data:
+            return None
+        return self.data[0]
+
+
+def frame_of(msg: Any) -> FtpFrame | None:
+    """The FTP frame of a FILE_TRANSFER_PROTOCOL message; None for other messages or a
+    payload that is not a byte sequence of at least the header's length."""
+    if msg.get_type() != "FILE_TRANSFER_PROTOCOL":
+        return None
+    payload = getattr(msg, "payload", None)
+    try:
+        raw = bytes(payload)
+    except (TypeError, ValueError):
+        return None
+    return FtpFrame.decode(raw)
+
+
+def ftp_message(frame: FtpFrame, target_system: int, target_component: int) -> Any:
+    """FILE_TRANSFER_PROTOCOL carrying ``frame`` to (target_system, target_component)."""
+    return mav.MAVLink_file_transfer_protocol_message(
+        TARGET_NETWORK_LOCAL, target_system, target_component, frame.encode())
+
+
+def nak_data(code: int, errno: int | None = None) -> bytes:
+    """NAK data: the error code, and for FailErrno the errno byte."""
+    if code == ERR_FAIL_ERRNO and errno is not None:
+        return bytes((code, min(max(errno, 0), _ERRNO_MAX)))
+    return bytes((code,))
+
+
+def seq_after(seq: int, steps: int = 1) -> int:
+    """``seq`` advanced by ``steps`` on the u16 wheel."""
+    return (seq + steps) % SEQ_MODULO
+
+
+def seq_distance(later: int, earlier: int) -> int:
+    """How many steps ``later`` is after ``earlier`` on the u16 wheel (0..65535)."""
+    return (later - earlier) % SEQ_MODULO
+
+
+def mavftp_crc32(data: bytes, crc: int = 0) -> int:
+    """CRC-32 of ``data`` as MAVLink FTP computes it, continuing from ``crc`` (0 to start)."""
+    return ~zlib.crc32(data, ~crc & _CRC_MASK) & _CRC_MASK
+
+
+def file_crc32(path: Path, limit_bytes: int | None = None) -> int:
+    """MAVLink FTP CRC-32 of a file (of its first ``limit_bytes`` if given), read in blocks."""
+    crc = 0
+    left = limit_bytes
+    with open(path, "rb") as fh:
+        while left is None or left > 0:
+            want = _CRC_BLOCK_BYTES if left is None else min(_CRC_BLOCK_BYTES, left)
+            block = fh.read(want)
+            if not block:
+                break
+            crc = mavftp_crc32(block, crc)
+            if left is not None:
+                left -= len(block)
+    return crc
