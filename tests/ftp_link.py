@@ -57,9 +57,15 @@ class LossyLink:
         self._server_in = mav.MAVLink(None, *self.server_ids)
         self._up = True
         self._step = 0
+        self.drops = sorted(self.drops, key=lambda d: d.start_s)
+        self._next_drop = 0
 
     def up_at(self, t_s: float) -> bool:
-        return not any(d.start_s <= t_s < d.end_s for d in self.drops)
+        """Whether the link is up at ``t_s``; times must not go back (drops are sorted)."""
+        while self._next_drop < len(self.drops) and self.drops[self._next_drop].end_s <= t_s:
+            self._next_drop += 1
+        return not (self._next_drop < len(self.drops)
+                    and self.drops[self._next_drop].start_s <= t_s)
 
     def _send(self, msgs: list, packer, queue: list) -> None:
         for m in msgs:

@@ -138,6 +138,10 @@ def test_unknown_opcode_and_bad_size_are_naked(gcs):
     reply = gcs.one("LISTDIRECTORY", b"/", size=MAX_DATA_BYTES + 1)
     assert nak(reply) == ERR["INVALIDDATASIZE"] and reply.req_opcode == OP["LISTDIRECTORY"]
     assert nak(gcs.one("OPENFILERO", b"")) == ERR["INVALIDDATASIZE"]  # empty name
+    # a size that stops inside the name: 'not' of 'notes.txt'
+    assert nak(gcs.one("OPENFILERO", b"notes.txt", size=3)) == ERR["INVALIDDATASIZE"]
+    garbage_after_nul = FtpFrame(1, 0, OP["OPENFILERO"], 10, data=b"notes.txt\0").encode()
+    assert acked(gcs.raw(garbage_after_nul[:22] + b"junk" + garbage_after_nul[26:])[0])
     assert acked(gcs.one("LISTDIRECTORY", b"/"))  # still serving
 
 

@@ -48,8 +48,9 @@ Decisions:
   refused, attempts used up, or a local write that failed.  An open refused because the
   server's sessions are busy (NoSessionsAvailable, or Fail for a session id still open) is
   not a refusal of the file: the client resets its own sessions, waits ``retry_timeout_s``
-  and asks again, for as long as it takes.  A manifest line that is malformed or names anything but a plain file
-  name is never pulled (it counts in ``entries_refused``); the other lines still are.
+  and asks again, for as long as it takes.
+* A manifest line that is malformed or names anything but a plain file name is never
+  pulled (it counts in ``entries_refused``); the other lines still are.
 * Replies not from the neighbour, not addressed to us, or not answering the outstanding
   request are ignored; bad input never raises.
 """

@@ -2,7 +2,8 @@
 the directory listing in the form the clients parse.
 
 Reads:  the directory tree under the FTP root (stat, listdir, realpath).
-Writes: nothing itself; it only says which path a write may use (the server writes).
+Writes: the root and the upload areas, created at construction if missing; otherwise
+        nothing: it only says which path a write may use (the server writes).
 Parameters: the root directory and the upload areas (root-relative directories), given at
         construction; MAX_NAME_BYTES comes from the wire format.
 
@@ -11,8 +12,10 @@ Path rules (a refusal raises FtpRefusal with the NAK code the clients expect):
 * A request's path is root-relative, whether or not it starts with ``/`` ("/" is the root,
   as on ArduPilot).  Empty and ``.`` components are dropped.
 * A name is the request data up to ``size``, with one trailing NUL allowed (MAVSDK and QGC
-  count it).  Size 0 is InvalidDataSize.  A NUL inside the name is FileProtected: in C the
-  name would end there, so the path the client meant and the one we would open differ.
+  count it).  Size 0, or a size that stops short of the name's end (the next payload byte
+  is not NUL; ArduPilot's check), is InvalidDataSize.  A NUL inside the name is
+  FileProtected: in C the name would end there, so the path the client meant and the one
+  we would open differ.
 * Any ``..`` component is FileProtected, even one that would stay inside the root: a
   client never needs it and refusing it outright leaves nothing to get wrong.
 * Reads resolve every symlink and must land inside the root, else FileProtected.  A name
@@ -74,11 +77,14 @@ def refusal_of(exc: OSError) -> FtpRefusal:
                       exc.errno if exc.errno is not None else errno_codes.EIO)
 
 
-def decode_name(data: bytes) -> str:
-    """The path named by a request's data (already cut to its ``size``)."""
+def decode_name(data: bytes, next_byte: int = 0) -> str:
+    """The path named by a request's data (already cut to its ``size``); ``next_byte`` is
+    the payload byte after it, which must end the name if ``data`` does not."""
     raw = data[:-1] if data.endswith(_NUL) else data
     if not raw:
         raise FtpRefusal(ERR_INVALID_DATA_SIZE, "empty name")
+    if not data.endswith(_NUL) and next_byte != 0:
+        raise FtpRefusal(ERR_INVALID_DATA_SIZE, "size ends the name before its end")
     if _NUL in raw:
         raise FtpRefusal(ERR_FILE_PROTECTED, "NUL inside a name")
     try:

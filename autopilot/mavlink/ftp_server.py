@@ -142,6 +142,11 @@ class FtpServerStats:
     bytes_written: int = 0  # file data accepted by WriteFile
 
 
+def _name(frame: FtpFrame) -> str:
+    """The path a request names (see ftp_files.decode_name)."""
+    return decode_name(frame.data, frame.next_byte)
+
+
 def _check_int(name: str, value: Any, lowest: int, highest: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < lowest \
             or (highest is not None and value > highest):
@@ -336,7 +341,7 @@ class FtpServer:
         return [self._ack(frame)]
 
     def _on_list(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        entries = self.fs.list_entries(decode_name(frame.data))
+        entries = self.fs.list_entries(_name(frame))
         data = b""
         for entry in entries[frame.offset:]:
             if len(data) + len(entry) + 1 > MAX_DATA_BYTES:
@@ -347,7 +352,7 @@ class FtpServer:
         return [self._ack(frame, data, frame.offset)]
 
     def _on_open_ro(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        path = self.fs.readable(decode_name(frame.data))
+        path = self.fs.readable(_name(frame))
         size = self._regular_file_size(path)
         self._open((requester, frame.session), path, "rb", False, now_s)
         return [self._ack(frame, _U32.pack(size))]
@@ -408,12 +413,12 @@ class FtpServer:
         return last, frame
 
     def _on_create(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        path = self.fs.no_symlink(self.fs.writable(decode_name(frame.data)))
+        path = self.fs.no_symlink(self.fs.writable(_name(frame)))
         self._open((requester, frame.session), path, "wb", True, now_s)
         return [self._ack(frame)]
 
     def _on_open_wo(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        path = self.fs.no_symlink(self.fs.writable(decode_name(frame.data)))
+        path = self.fs.no_symlink(self.fs.writable(_name(frame)))
         size = self._regular_file_size(path)
         self._open((requester, frame.session), path, "r+b", True, now_s)
         return [self._ack(frame, _U32.pack(size))]
@@ -429,7 +434,7 @@ class FtpServer:
         return [self._ack(frame, offset=frame.offset)]
 
     def _on_truncate(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        path = self.fs.no_symlink(self.fs.writable(decode_name(frame.data)))
+        path = self.fs.no_symlink(self.fs.writable(_name(frame)))
         if frame.offset > self.max_file_bytes:
             raise FtpRefusal(ERR_FAIL_ERRNO, "length too large", errno_codes.EFBIG)
         self._regular_file_size(path)
@@ -437,15 +442,15 @@ class FtpServer:
         return [self._ack(frame)]
 
     def _on_remove_file(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        os.remove(self.fs.writable(decode_name(frame.data)))
+        os.remove(self.fs.writable(_name(frame)))
         return [self._ack(frame)]
 
     def _on_mkdir(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        os.mkdir(self.fs.writable(decode_name(frame.data)))
+        os.mkdir(self.fs.writable(_name(frame)))
         return [self._ack(frame)]
 
     def _on_rmdir(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        os.rmdir(self.fs.writable(decode_name(frame.data)))
+        os.rmdir(self.fs.writable(_name(frame)))
         return [self._ack(frame)]
 
     def _on_rename(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
@@ -453,7 +458,7 @@ class FtpServer:
         if not sep or not old:
             raise FtpRefusal(ERR_INVALID_DATA_SIZE, "rename needs 'old\\0new'")
         source = self.fs.writable(decode_name(old))
-        target = self.fs.writable(decode_name(new))
+        target = self.fs.writable(decode_name(new, frame.next_byte))
         if not os.path.lexists(source):
             raise FtpRefusal(ERR_FILE_NOT_FOUND, "nothing to rename")
         if os.path.lexists(target):
@@ -462,7 +467,7 @@ class FtpServer:
         return [self._ack(frame)]
 
     def _on_crc(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
-        path = self.fs.readable(decode_name(frame.data))
+        path = self.fs.readable(_name(frame))
         self._regular_file_size(path)
         return [self._ack(frame, _U32.pack(file_crc32(path)))]
 

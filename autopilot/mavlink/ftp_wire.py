@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -88,7 +88,9 @@ _ERRNO_MAX = 255
 @dataclass(frozen=True)
 class FtpFrame:
     """One FILE_TRANSFER_PROTOCOL payload, decoded.  ``data`` holds the bytes after the
-    header up to ``size`` (fewer if ``size`` claims more than the payload has)."""
+    header up to ``size`` (fewer if ``size`` claims more than the payload has);
+    ``next_byte`` is the payload byte right after them (0 if none), which tells whether a
+    name ends where ``size`` says (it is not encoded: ``encode`` zero-fills)."""
 
     seq: int
     session: int
@@ -98,6 +100,7 @@ class FtpFrame:
     burst_complete: bool = False
     offset: int = 0
     data: bytes = b""
+    next_byte: int = field(default=0, compare=False)
 
     def encode(self) -> bytes:
         """The 251-byte payload; the data beyond ``data`` is zero (so MAVLink 2 trims it)."""
@@ -115,8 +118,9 @@ class FtpFrame:
         if len(raw) < HEADER_BYTES:
             return None
         seq, session, opcode, size, req_opcode, burst, offset = HEADER.unpack_from(raw)
+        end = HEADER_BYTES + size
         return cls(seq, session, opcode, size, req_opcode, bool(burst), offset,
-                   raw[HEADER_BYTES:HEADER_BYTES + size])
+                   raw[HEADER_BYTES:end], raw[end] if end < len(raw) else 0)
 
     @property
     def nak_code(self) -> int | None:
