@@ -23,7 +23,8 @@ import argparse
 import signal
 import sys
 import threading
-from typing import Optional, Sequence, TextIO
+from collections.abc import Sequence
+from typing import TextIO
 
 import can
 
@@ -93,8 +94,8 @@ def _parser() -> argparse.ArgumentParser:
 def run(
     argv: Sequence[str],
     out: TextIO = sys.stdout,
-    err: Optional[TextIO] = None,
-    bus: Optional[can.BusABC] = None,
+    err: TextIO | None = None,
+    bus: can.BusABC | None = None,
 ) -> int:
     """Sniff until -n/--timeout/Ctrl-C; returns the exit status.
 

@@ -9,8 +9,17 @@ import pytest
 
 from autopilot.mavlink.ftp_client import RETRY_TIMEOUT_S, STALL_RETRIES, FtpClient
 from autopilot.mavlink.ftp_manifest import (
-    MANIFEST_HEADER, MANIFEST_NAME, ManifestEntry, add_to_manifest, file_sha256,
-    format_manifest, is_plain_name, parse_manifest, read_manifest, write_manifest)
+    MANIFEST_HEADER,
+    MANIFEST_NAME,
+    ManifestEntry,
+    add_to_manifest,
+    file_sha256,
+    format_manifest,
+    is_plain_name,
+    parse_manifest,
+    read_manifest,
+    write_manifest,
+)
 from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.mavlink.ftp_wire import MAX_DATA_BYTES, FtpFrame, frame_of, ftp_message
 from messages.dialect import load

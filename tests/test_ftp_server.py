@@ -11,10 +11,8 @@ import struct
 import numpy as np
 import pytest
 
-from autopilot.mavlink.ftp_server import (
-    SESSION_RECLAIM_S, SESSION_TIMEOUT_S, FtpServer)
-from autopilot.mavlink.ftp_wire import (
-    MAX_DATA_BYTES, PAYLOAD_BYTES, FtpFrame, frame_of, mavftp_crc32)
+from autopilot.mavlink.ftp_server import SESSION_RECLAIM_S, SESSION_TIMEOUT_S, FtpServer
+from autopilot.mavlink.ftp_wire import MAX_DATA_BYTES, PAYLOAD_BYTES, FtpFrame, frame_of, mavftp_crc32
 from messages.dialect import load
 
 mav = load()

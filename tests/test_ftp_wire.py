@@ -6,8 +6,21 @@ import numpy as np
 import pytest
 
 from autopilot.mavlink.ftp_wire import (
-    HEADER_BYTES, MAX_DATA_BYTES, OP_ACK, OP_NAK, OP_READ_FILE, PAYLOAD_BYTES, FtpFrame,
-    file_crc32, frame_of, ftp_message, mavftp_crc32, nak_data, seq_after, seq_distance)
+    HEADER_BYTES,
+    MAX_DATA_BYTES,
+    OP_ACK,
+    OP_NAK,
+    OP_READ_FILE,
+    PAYLOAD_BYTES,
+    FtpFrame,
+    file_crc32,
+    frame_of,
+    ftp_message,
+    mavftp_crc32,
+    nak_data,
+    seq_after,
+    seq_distance,
+)
 from messages.dialect import load
 
 mav = load()

@@ -67,12 +67,33 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from autopilot.mavlink.ftp_manifest import (
-    MANIFEST_NAME, PARTIAL_SUFFIX, ManifestEntry, file_sha256, parse_manifest_lines)
+    MANIFEST_NAME,
+    PARTIAL_SUFFIX,
+    ManifestEntry,
+    file_sha256,
+    parse_manifest_lines,
+)
 from autopilot.mavlink.ftp_wire import (
-    ERR_EOF, ERR_FAIL, ERR_NO_SESSIONS_AVAILABLE, MAX_DATA_BYTES, OP_ACK, OP_BURST_READ_FILE,
-    OP_CALC_FILE_CRC32, OP_NAK, OP_OPEN_FILE_RO, OP_RESET_SESSIONS, OP_TERMINATE_SESSION,
-    SEQ_MODULO, SESSION_MODULO, FtpFrame, file_crc32, frame_of, ftp_message, seq_after,
-    seq_distance)
+    ERR_EOF,
+    ERR_FAIL,
+    ERR_NO_SESSIONS_AVAILABLE,
+    MAX_DATA_BYTES,
+    OP_ACK,
+    OP_BURST_READ_FILE,
+    OP_CALC_FILE_CRC32,
+    OP_NAK,
+    OP_OPEN_FILE_RO,
+    OP_RESET_SESSIONS,
+    OP_TERMINATE_SESSION,
+    SEQ_MODULO,
+    SESSION_MODULO,
+    FtpFrame,
+    file_crc32,
+    frame_of,
+    ftp_message,
+    seq_after,
+    seq_distance,
+)
 
 #: Time without the expected reply after which a request is sent again.
 RETRY_TIMEOUT_S = 0.5

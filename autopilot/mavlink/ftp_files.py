@@ -43,8 +43,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from autopilot.mavlink.ftp_wire import (
-    ERR_FAIL_ERRNO, ERR_FILE_EXISTS, ERR_FILE_NOT_FOUND, ERR_FILE_PROTECTED,
-    ERR_INVALID_DATA_SIZE, MAX_DATA_BYTES)
+    ERR_FAIL_ERRNO,
+    ERR_FILE_EXISTS,
+    ERR_FILE_NOT_FOUND,
+    ERR_FILE_PROTECTED,
+    ERR_INVALID_DATA_SIZE,
+    MAX_DATA_BYTES,
+)
 
 #: Longest listing entry: it and its NUL terminator must fit in one packet's data.
 MAX_ENTRY_BYTES = MAX_DATA_BYTES - 1

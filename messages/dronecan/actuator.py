@@ -10,7 +10,8 @@ pan axis, positions are in rad, forces in N m and speeds in rad/s. Parameters: n
 
 from __future__ import annotations
 
-from typing import Any, NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import Any, NamedTuple
 
 from .checks import check_float16, check_int
 from .dsdl_compiler import DsdlPayload, field_spec, int_range, payload_class

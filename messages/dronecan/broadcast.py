@@ -15,7 +15,7 @@ dronecan knows; the stack itself sends only compiled types.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional, Union
+from typing import Any, Union
 
 import can
 import dronecan
@@ -57,13 +57,13 @@ class _TypeInfo:
         self.name = compound.full_name
         self.transfer_crc_seed = compound.base_crc
         self.max_payload_bytes = -(-compound.get_max_bitlen() // BYTE_BITS)
-        self.codec: Optional[CompoundSpec] = compile_compound(compound)
+        self.codec: CompoundSpec | None = compile_compound(compound)
 
 
-_TYPE_INFO: dict[int, Optional[_TypeInfo]] = {}
+_TYPE_INFO: dict[int, _TypeInfo | None] = {}
 
 
-def _type_info(data_type_id: int) -> Optional[_TypeInfo]:
+def _type_info(data_type_id: int) -> _TypeInfo | None:
     try:
         return _TYPE_INFO[data_type_id]
     except KeyError:
@@ -139,7 +139,7 @@ class TransferDecoder(transport.Reassembler[DecodedTransfer]):
         transfer_id: int,
         priority: int,
         body: bytes | bytearray,
-    ) -> Optional[DecodedTransfer]:
+    ) -> DecodedTransfer | None:
         if len(body) > info.max_payload_bytes:
             self.rejected["wrong_length"] += 1
             return None

@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 import operator
 import struct
-from typing import Any, Callable, ClassVar, Optional
+from collections.abc import Callable
+from typing import Any, ClassVar
 
 import dronecan
 from dronecan.dsdl.parser import ArrayType, CompoundType, PrimitiveType, VoidType
@@ -289,7 +290,7 @@ class DsdlPayload:
 
     __slots__ = ()
     dsdl_type: ClassVar[CompoundType]
-    _spec: ClassVar["CompoundSpec"]
+    _spec: ClassVar[CompoundSpec]
     _field_names: ClassVar[tuple[str, ...]]
     _defaults: ClassVar[tuple[tuple[str, Callable[[], Any]], ...]]
 
@@ -319,7 +320,7 @@ class CompoundSpec:
 
     __slots__ = ("fields", "last", "cls", "min_bits")
 
-    def __init__(self, dtype: CompoundType, fields: list[tuple[Optional[str], Any]]) -> None:
+    def __init__(self, dtype: CompoundType, fields: list[tuple[str | None, Any]]) -> None:
         self.fields = tuple(fields)
         self.last = len(fields) - 1
         self.min_bits = dtype.get_min_bitlen()
@@ -378,7 +379,7 @@ class CompoundSpec:
 
 # ---- the compiler -----------------------------------------------------------------------------
 
-_COMPILED: dict[str, Optional[CompoundSpec]] = {}
+_COMPILED: dict[str, CompoundSpec | None] = {}
 
 
 def _compile_type(dtype: Any) -> Any:
@@ -394,7 +395,7 @@ def _compile_type(dtype: Any) -> Any:
     return None
 
 
-def compile_compound(dtype: CompoundType) -> Optional[CompoundSpec]:
+def compile_compound(dtype: CompoundType) -> CompoundSpec | None:
     """The serialiser of a DSDL message or nested type, or None if it holds a union (cached)."""
     name = dtype.full_name
     if name in _COMPILED:
@@ -403,7 +404,7 @@ def compile_compound(dtype: CompoundType) -> Optional[CompoundSpec]:
     dtype = dronecan.TYPENAMES.get(name, dtype)
     compiled = None
     if dtype.kind == CompoundType.KIND_MESSAGE and not dtype.union:
-        fields: list[tuple[Optional[str], Any]] = []
+        fields: list[tuple[str | None, Any]] = []
         for field in dtype.fields:
             spec = _compile_type(field.type)
             if spec is None:

@@ -8,7 +8,7 @@ ESC nodes (send Status at theirs). Parameters: none.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from .checks import check_float16, check_int
 from .dsdl_compiler import DsdlPayload, field_spec, int_range, payload_class

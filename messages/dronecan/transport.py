@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from typing import Any, Callable, Generic, Optional, Protocol, TypeVar
+from collections.abc import Callable
+from typing import Any, Generic, Protocol, TypeVar
 
 import can
 
@@ -205,7 +206,7 @@ class Reassembler(Generic[_Delivered]):
 
     def __init__(
         self,
-        data_type: Callable[[int], Optional[DataType]],
+        data_type: Callable[[int], DataType | None],
         max_transfer_bytes: int,
         transfer_timeout_s: float = DEFAULT_TRANSFER_TIMEOUT_S,
     ) -> None:
@@ -218,7 +219,7 @@ class Reassembler(Generic[_Delivered]):
         self._sessions: dict[tuple[int, int], _Session] = {}
         self._last_sweep_s = 0.0
 
-    def feed(self, msg: can.Message) -> Optional[_Delivered]:
+    def feed(self, msg: can.Message) -> _Delivered | None:
         """Take one frame; return the transfer it completes, if any. Never raises on content."""
         try:
             return self._feed(msg)
@@ -226,7 +227,7 @@ class Reassembler(Generic[_Delivered]):
             self.rejected["internal_error"] += 1
             return None
 
-    def _feed(self, msg: can.Message) -> Optional[_Delivered]:
+    def _feed(self, msg: can.Message) -> _Delivered | None:
         rejected = self.rejected
         if msg.is_error_frame:
             rejected["error_frame"] += 1
@@ -329,7 +330,7 @@ class Reassembler(Generic[_Delivered]):
         priority: int,
         body: bytes | bytearray,
         multi_frame: bool,
-    ) -> Optional[_Delivered]:
+    ) -> _Delivered | None:
         data_type = self._data_type(data_type_id)
         if data_type is None:
             self.rejected["unknown_data_type"] += 1
@@ -351,7 +352,7 @@ class Reassembler(Generic[_Delivered]):
         transfer_id: int,
         priority: int,
         body: bytes | bytearray,
-    ) -> Optional[_Delivered]:
+    ) -> _Delivered | None:
         """One complete transfer, CRC checked and removed; ``t_s`` is its first frame's time.
 
         ``data_type`` is what the lookup gave for ``data_type_id``. Returns what ``feed``

@@ -79,7 +79,7 @@ _OOK_INTERFERENCE_VARIANCE_PER_I2 = 0.25
 FAR_FIELD_MIN_RANGE_M = 0.1
 
 
-class WaterType(str, enum.Enum):
+class WaterType(enum.StrEnum):
     """Jerlov-style water classes with their Beer-Lambert extinction coefficient."""
 
     PURE_SEA = "pure_sea"

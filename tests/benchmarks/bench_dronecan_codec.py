@@ -28,8 +28,9 @@ import argparse
 import sys
 import time
 import timeit
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import can
 import dronecan
