@@ -21,7 +21,9 @@ import threading
 from pathlib import Path
 
 from autopilot.mission.wpl import read_wpl
-from gcs_tools import mavlink_client as gcs
+from gcs_tools.client.command import coop_start, send_command
+from gcs_tools.client.core import GcsError, enum_name, vehicle_connection
+from gcs_tools.client.mission import upload_mission, verify_mission
 from messages.dialect import load
 from sitl.scenario import Scenario, parse_comms
 
@@ -59,21 +61,21 @@ class GroundSetup:
         conns = {}
         try:
             for vid, path in sorted(self.mission_files.items()):
-                conn = gcs.vehicle_connection(vid, LOOPBACK, sc.mavlink_port_base, signing_key=key)
+                conn = vehicle_connection(vid, LOOPBACK, sc.mavlink_port_base, signing_key=key)
                 conns[vid] = conn
                 items = read_wpl(path)
-                gcs.upload_mission(conn, vid, items, timeout_s)
-                gcs.verify_mission(conn, vid, items, timeout_s)
-                result = gcs.send_command(conn, vid, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], timeout_s)
+                upload_mission(conn, vid, items, timeout_s)
+                verify_mission(conn, vid, items, timeout_s)
+                result = send_command(conn, vid, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], timeout_s)
                 if result != mav.MAV_RESULT_ACCEPTED:
-                    raise gcs.GcsError(f"vehicle {vid} refused to arm: {gcs.enum_name('MAV_RESULT', result)}")
+                    raise GcsError(f"vehicle {vid} refused to arm: {enum_name('MAV_RESULT', result)}")
                 self.log.append(f"vehicle {vid}: mission of {len(items)} items uploaded and verified, armed")
             mode, rate_hz = parse_comms(sc.comms)
-            gcs.coop_start(conns, sc.coop_start_s, formation_speed=self.formation_speed_per_s,
-                           comms_mode=COMMS_MODE_IDS[mode], periodic_rate_hz=rate_hz, timeout_s=timeout_s)
+            coop_start(conns, sc.coop_start_s, formation_speed=self.formation_speed_per_s,
+                       comms_mode=COMMS_MODE_IDS[mode], periodic_rate_hz=rate_hz, timeout_s=timeout_s)
             self.log.append(f"cooperative start at t={sc.coop_start_s:g} s, u_L={self.formation_speed_per_s:.6f} 1/s, "
                             f"comms {sc.comms}: accepted by vehicles {sorted(conns)}")
-        except (gcs.GcsError, OSError, ValueError) as exc:
+        except (GcsError, OSError, ValueError) as exc:
             self.error = str(exc)
         finally:
             for conn in conns.values():

@@ -1,9 +1,13 @@
-"""Tests of gcs_tools.mission (CLI) and gcs_tools.mavlink_client against a scripted vehicle.
+"""Tests of gcs_tools.mission (CLI) and gcs_tools.client against a scripted vehicle.
 
 The vehicle is a MAVLink peer written here from the protocol specs (mission, parameter,
 command), on a 127.0.0.1 UDP socket in a thread, with switches for the awkward cases: a
 re-request, a legacy MISSION_REQUEST, a frame it refuses, a parameter it refuses, a command it
-denies or ignores, silence, a corrupted download, signing.  Timeouts are short (< 1 s).
+denies or ignores, silence, a corrupted download, signing.
+
+No test depends on how fast the machine is: a step the vehicle answers has a generous budget
+(it ends at the reply), only steps meant to expire get short ones, and the resend timing is
+checked on a clock of the test's own.
 """
 
 from __future__ import annotations
@@ -17,12 +21,21 @@ import pytest
 
 from autopilot.mission.wpl import MissionItem, read_wpl
 from gcs_tools import mission as cli
-from gcs_tools import mavlink_client as client
+from gcs_tools.client import command, core
+from gcs_tools.client import mission as client
+from gcs_tools.status import FleetStatus
 from messages import dialect
 
 mav = dialect.load()
 
-TIMEOUT_S = 0.6
+#: Budget of a step the vehicle answers: the step ends at the reply, so only a stalled
+#: machine ever waits this long, s.
+REPLY_TIMEOUT_S = 6.0
+#: Budget of a step meant to expire because nothing answers, s.
+SILENT_TIMEOUT_S = 0.5
+#: Budget of a step meant to expire while the vehicle still talks (a STATUSTEXT, another
+#: vehicle's telemetry), long enough that the talk arrives first on a loaded machine, s.
+EXPIRING_TIMEOUT_S = 2.0
 POLL_S = 0.02
 TELEMETRY_PERIOD_S = 0.05
 AUTOPILOT = mav.MAV_COMP_ID_AUTOPILOT1
@@ -73,11 +86,11 @@ class ScriptedVehicle:
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
-    def args(self, *more: str) -> list[str]:
-        return ["--vehicle", str(self.system_id), *self.common(), *more]
+    def args(self, *more: str, timeout_s: float = REPLY_TIMEOUT_S) -> list[str]:
+        return ["--vehicle", str(self.system_id), *self.common(timeout_s), *more]
 
-    def common(self) -> list[str]:
-        return ["--port-base", str(self.port - self.system_id), "--timeout", str(TIMEOUT_S)]
+    def common(self, timeout_s: float = REPLY_TIMEOUT_S) -> list[str]:
+        return ["--port-base", str(self.port - self.system_id), "--timeout", str(timeout_s)]
 
     def close(self) -> None:
         self._stop.set()
@@ -272,11 +285,52 @@ def test_upload_verify_catches_a_download_that_differs(vehicle, plan_file, capsy
 
 def test_upload_to_silent_vehicle_times_out_nonzero(vehicle, plan_file, capsys):
     vehicle.silent = True
-    start = time.monotonic()
-    rc, _, err = run(capsys, "upload", str(plan_file), *vehicle.args())
+    rc, _, err = run(capsys, "upload", str(plan_file), *vehicle.args(timeout_s=SILENT_TIMEOUT_S))
     assert rc == 1 and "vehicle 1 did not answer" in err and "MISSION_COUNT" in err
-    assert time.monotonic() - start < 3 * TIMEOUT_S
-    assert 2 <= len(vehicle.got("MISSION_COUNT")) <= client.RESEND_RETRIES + 2  # resent, not flooded
+    assert f"within {SILENT_TIMEOUT_S:g} s" in err
+
+
+class SilentLink:
+    """A connection to a vehicle that never answers, on a clock of the test's own: every wait
+    for a reply moves the clock on by the whole wait.  Records (time, type) of what is sent."""
+
+    def __init__(self) -> None:
+        self.now_s = 0.0
+        self.sent: list[tuple[float, str]] = []
+        self.mav = mav.MAVLink(self, srcSystem=255, srcComponent=mav.MAV_COMP_ID_MISSIONPLANNER)
+        self._decoder = dialect.mav_parser(255, mav.MAV_COMP_ID_MISSIONPLANNER)
+
+    def write(self, data: bytes) -> None:
+        for msg in self._decoder.parse_buffer(data) or []:
+            self.sent.append((self.now_s, msg.get_type()))
+
+    def recv_msg(self):
+        return None
+
+    def recv_match(self, type=None, blocking=True, timeout=None):
+        self.now_s += timeout
+        return None
+
+
+@pytest.mark.parametrize("call, kind", [
+    (lambda conn, t: client.upload_mission(conn, 1, [MissionItem(0, mav.MAV_FRAME_MISSION,
+                                                                 mav.MAV_CMD_NAV_WAYPOINT)], t),
+     "MISSION_COUNT"),
+    (lambda conn, t: command.send_command(conn, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, [1.0], t),
+     "COMMAND_LONG"),
+    (lambda conn, t: client.clear_mission(conn, 1, t), "MISSION_CLEAR_ALL"),
+])
+def test_unanswered_step_is_resent_evenly_within_its_budget_then_fails(monkeypatch, call, kind):
+    conn = SilentLink()
+    monkeypatch.setattr(core, "monotonic_s", lambda: conn.now_s)
+    budget_s = 3.0
+    with pytest.raises(core.GcsError, match=f"did not answer .* within {budget_s:g} s"):
+        call(conn, budget_s)
+    times = [t for t, k in conn.sent if k == kind]
+    assert len(times) == 1 + core.RESEND_RETRIES  # resent, not flooded
+    gaps = [b - a for a, b in zip(times, times[1:])]
+    assert gaps == pytest.approx([budget_s / (1 + core.RESEND_RETRIES)] * core.RESEND_RETRIES)
+    assert conn.now_s == pytest.approx(budget_s)
 
 
 def test_upload_bad_input_is_a_clean_error(tmp_path, capsys):
@@ -296,7 +350,7 @@ def test_signed_link_works_and_unsigned_client_is_ignored(plan_file, capsys):
         rc, _, err = run(capsys, "upload", str(plan_file), *v.args("--signing-key", SIGNING_KEY_HEX))
         assert rc == 0, err
         assert len(v.mission) == len(read_wpl(plan_file))
-        rc, _, err = run(capsys, "clear", *v.args())
+        rc, _, err = run(capsys, "clear", *v.args(timeout_s=SILENT_TIMEOUT_S))
         assert rc == 1 and "did not answer" in err
         assert v.got("BAD_DATA") and v.mission
     finally:
@@ -311,7 +365,7 @@ def test_download_library_and_cli_file(vehicle, plan_file, tmp_path, capsys):
     assert run(capsys, "upload", str(plan_file), *vehicle.args("--no-verify"))[0] == 0
     conn = dialect.connection(f"udpout:127.0.0.1:{vehicle.port}", 255, 190)
     try:
-        got = client.download_mission(conn, 1, TIMEOUT_S)
+        got = client.download_mission(conn, 1, REPLY_TIMEOUT_S)
     finally:
         conn.close()
     assert len(got) == len(items)
@@ -337,9 +391,9 @@ def test_items_encode_with_dege7_and_refuse_what_cannot_be_sent():
     assert (wire["x"], wire["y"]) == (386936123, -92232000)
     back = client.decode_mission_item(mav.MAVLink_mission_item_int_message(1, 1, **wire, mission_type=0))
     assert back.x == pytest.approx(38.6936123, abs=1e-12)
-    with pytest.raises(client.GcsError, match="must be an integer"):
+    with pytest.raises(core.GcsError, match="must be an integer"):
         client.encode_mission_item(MissionItem(0, mav.MAV_FRAME_MISSION, mav.MAV_CMD_DO_CHANGE_SPEED, x=0.5))
-    with pytest.raises(client.GcsError, match="float32"):
+    with pytest.raises(core.GcsError, match="float32"):
         client.encode_mission_item(MissionItem(0, mav.MAV_FRAME_MISSION, mav.MAV_CMD_DO_CHANGE_SPEED, param2=1e39))
 
 
@@ -370,7 +424,7 @@ def test_param_integer_zero_uses_vehicle_encoding_capability(vehicle, capsys):
 
 
 def test_param_get_unknown_name_times_out_with_statustext(vehicle, capsys):
-    rc, _, err = run(capsys, "param", "get", "NO_SUCH", *vehicle.args())
+    rc, _, err = run(capsys, "param", "get", "NO_SUCH", *vehicle.args(timeout_s=EXPIRING_TIMEOUT_S))
     assert rc == 1 and "unknown parameter NO_SUCH" in err
 
 
@@ -430,7 +484,7 @@ def test_start_sends_common_time_from_latest_clock_to_every_vehicle(capsys):
     try:
         a.time_boot_ms, b.time_boot_ms = 10_000, 12_500
         rc, out, err = run(capsys, "start", "--vehicles", "1,2", "--port-base", str(a.port - 1),
-                           "--timeout", str(TIMEOUT_S), "--in", "3", "--formation-speed", "0.002",
+                           "--timeout", str(REPLY_TIMEOUT_S), "--in", "3", "--formation-speed", "0.002",
                            "--comms", "periodic:0.5")
         assert rc == 0, err
         for v in (a, b):
@@ -440,7 +494,7 @@ def test_start_sends_common_time_from_latest_clock_to_every_vehicle(capsys):
             assert cmd.param3 == mav.MEDUSA_COMMS_MODE_PERIODIC and cmd.param4 == pytest.approx(0.5)
         b.command_results[mav.MAV_CMD_MEDUSA_COOP_START] = mav.MAV_RESULT_DENIED
         rc, out, err = run(capsys, "start", "--vehicles", "1,2", "--port-base", str(a.port - 1),
-                           "--timeout", str(TIMEOUT_S), "--at", "100")
+                           "--timeout", str(REPLY_TIMEOUT_S), "--at", "100")
         assert rc == 1 and "vehicle 2" in err and "MAV_RESULT_DENIED" in err
         assert "vehicle 1: MAV_CMD_MEDUSA_COOP_START accepted" in out
         last = [m for m in a.got("COMMAND_LONG") if m.command == mav.MAV_CMD_MEDUSA_COOP_START][-1]
@@ -454,8 +508,8 @@ def test_coop_start_library_raises_naming_silent_vehicle(vehicle):
     vehicle.silent = True
     conn = dialect.connection(f"udpout:127.0.0.1:{vehicle.port}", 255, 190)
     try:
-        with pytest.raises(client.GcsError, match="vehicle 1"):
-            cli.coop_start({1: conn}, 0.0, timeout_s=0.3)
+        with pytest.raises(core.GcsError, match="vehicle 1"):
+            command.coop_start({1: conn}, 0.0, timeout_s=SILENT_TIMEOUT_S)
     finally:
         conn.close()
 
@@ -513,7 +567,7 @@ def test_status_once_prints_every_vehicle(capsys):
     tx = Telemetry(port, (1, 2))
     try:
         rc, out, err = run(capsys, "status", "--vehicles", "1,2", "--once", "--listen",
-                           f"127.0.0.1:{port}", "--timeout", "2")
+                           f"127.0.0.1:{port}", "--timeout", str(REPLY_TIMEOUT_S))
     finally:
         tx.close()
     assert rc == 0, err
@@ -530,7 +584,8 @@ def test_status_once_with_signing_accepts_signed_telemetry_from_a_lagging_clock(
     tx = Telemetry(port, (1,), signing_key=bytes.fromhex(SIGNING_KEY_HEX))
     try:
         rc, out, err = run(capsys, "status", "--vehicles", "1", "--once", "--listen",
-                           f"127.0.0.1:{port}", "--timeout", "2", "--signing-key", SIGNING_KEY_HEX)
+                           f"127.0.0.1:{port}", "--timeout", str(REPLY_TIMEOUT_S),
+                           "--signing-key", SIGNING_KEY_HEX)
     finally:
         tx.close()
     assert rc == 0, err
@@ -542,7 +597,7 @@ def test_status_once_names_silent_vehicles(capsys):
     tx = Telemetry(port, (1,))
     try:
         rc, out, err = run(capsys, "status", "--vehicles", "1,3", "--once", "--listen",
-                           f"127.0.0.1:{port}", "--timeout", "0.5")
+                           f"127.0.0.1:{port}", "--timeout", str(EXPIRING_TIMEOUT_S))
     finally:
         tx.close()
     assert rc == 1 and "vehicle(s) 3" in err
@@ -550,7 +605,7 @@ def test_status_once_names_silent_vehicles(capsys):
 
 
 def test_fleet_status_table_without_telemetry_shows_dashes():
-    status = cli.FleetStatus([5])
+    status = FleetStatus([5])
     row = status.table(0.0).splitlines()[1].split()
     assert row[0] == "5" and row[1] == "-" and "no" in row
     assert status.silent() == [5]

@@ -13,7 +13,10 @@ import socket
 import pytest
 
 from autopilot.mission.wpl import MissionItem, read_wpl
-from gcs_tools import mavlink_client as gcs
+from gcs_tools.client import command
+from gcs_tools.client import core as link
+from gcs_tools.client import mission as mission_proto
+from gcs_tools.client import param as param_proto
 from messages.dialect import load
 
 from .fleet_helpers import BackgroundFleet, scenario
@@ -38,7 +41,7 @@ def planned_items(fleet, vehicle_id=VEHICLE) -> list[MissionItem]:
 
 
 def connect(fleet, vehicle_id=VEHICLE, key=None):
-    return gcs.vehicle_connection(vehicle_id, "127.0.0.1", fleet.scenario.mavlink_port_base, signing_key=key)
+    return link.vehicle_connection(vehicle_id, "127.0.0.1", fleet.scenario.mavlink_port_base, signing_key=key)
 
 
 @pytest.fixture(scope="module")
@@ -51,12 +54,12 @@ def test_upload_download_and_clear_a_mission(fleet):
     items = planned_items(fleet)
     conn = connect(fleet)
     try:
-        gcs.upload_mission(conn, VEHICLE, items, STEP_TIMEOUT_S)
-        back = gcs.download_mission(conn, VEHICLE, STEP_TIMEOUT_S)
+        mission_proto.upload_mission(conn, VEHICLE, items, STEP_TIMEOUT_S)
+        back = mission_proto.download_mission(conn, VEHICLE, STEP_TIMEOUT_S)
         assert len(back) == len(items)
-        gcs.verify_mission(conn, VEHICLE, items, STEP_TIMEOUT_S)  # field by field, degE7/float32 aware
-        gcs.clear_mission(conn, VEHICLE, STEP_TIMEOUT_S)
-        assert gcs.download_mission(conn, VEHICLE, STEP_TIMEOUT_S) == []
+        mission_proto.verify_mission(conn, VEHICLE, items, STEP_TIMEOUT_S)  # field by field, degE7/float32 aware
+        mission_proto.clear_mission(conn, VEHICLE, STEP_TIMEOUT_S)
+        assert mission_proto.download_mission(conn, VEHICLE, STEP_TIMEOUT_S) == []
     finally:
         conn.close()
 
@@ -83,12 +86,12 @@ def test_a_bad_item_is_rejected_with_its_code_and_the_old_mission_stays(fleet, k
     good = planned_items(fleet)
     conn = connect(fleet)
     try:
-        gcs.upload_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
+        mission_proto.upload_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
         bad = list(good)
         bad[3] = _with(good[3], **changes)
-        with pytest.raises(gcs.GcsError, match=code):
-            gcs.upload_mission(conn, VEHICLE, bad, STEP_TIMEOUT_S)
-        gcs.verify_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
+        with pytest.raises(link.GcsError, match=code):
+            mission_proto.upload_mission(conn, VEHICLE, bad, STEP_TIMEOUT_S)
+        mission_proto.verify_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
     finally:
         conn.close()
 
@@ -97,12 +100,12 @@ def test_a_mission_too_large_for_the_vehicle_is_refused(fleet):
     good = planned_items(fleet)
     conn = connect(fleet)
     try:
-        gcs.upload_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
+        mission_proto.upload_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
         home = good[0]
         huge = [home] + [_with(good[2], seq=k) for k in range(1, 1200)]
-        with pytest.raises(gcs.GcsError, match="MAV_MISSION_NO_SPACE"):
-            gcs.upload_mission(conn, VEHICLE, huge, STEP_TIMEOUT_S)
-        gcs.verify_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
+        with pytest.raises(link.GcsError, match="MAV_MISSION_NO_SPACE"):
+            mission_proto.upload_mission(conn, VEHICLE, huge, STEP_TIMEOUT_S)
+        mission_proto.verify_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
     finally:
         conn.close()
 
@@ -117,7 +120,7 @@ def test_an_upload_that_stops_half_way_is_cancelled_and_the_old_mission_stays(fl
     good = planned_items(fleet)
     conn = connect(fleet)
     try:
-        gcs.upload_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
+        mission_proto.upload_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
         conn.mav.mission_count_send(VEHICLE, mav.MAV_COMP_ID_AUTOPILOT1, len(good), mav.MAV_MISSION_TYPE_MISSION)
         first = _recv(conn, "MISSION_REQUEST_INT")
         assert first.seq == 0
@@ -137,7 +140,7 @@ def test_an_upload_that_stops_half_way_is_cancelled_and_the_old_mission_stays(fl
             re_requests += 1
         assert re_requests >= 1
         assert msg.type == mav.MAV_MISSION_OPERATION_CANCELLED
-        gcs.verify_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
+        mission_proto.verify_mission(conn, VEHICLE, good, STEP_TIMEOUT_S)
     finally:
         conn.close()
 
@@ -145,20 +148,20 @@ def test_an_upload_that_stops_half_way_is_cancelled_and_the_old_mission_stays(fl
 def test_commands_answer_with_the_protocol_result(fleet):
     conn = connect(fleet, vehicle_id=2)
     try:
-        gcs.clear_mission(conn, 2, STEP_TIMEOUT_S)
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        mission_proto.clear_mission(conn, 2, STEP_TIMEOUT_S)
+        assert command.send_command(conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
         hb = _recv(conn, "HEARTBEAT")
         assert hb.type == mav.MAV_TYPE_SUBMARINE
         # not allowed now: there is no mission to start
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_MEDUSA_COOP_START, [0, 0, 3, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
+        assert command.send_command(conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
+        assert command.send_command(conn, 2, mav.MAV_CMD_MEDUSA_COOP_START, [0, 0, 3, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
         # a command this vehicle does not implement at all
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_DO_FLIGHTTERMINATION, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_UNSUPPORTED
-        gcs.upload_mission(conn, 2, planned_items(fleet, 2), STEP_TIMEOUT_S)
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(conn, 2, mav.MAV_CMD_DO_FLIGHTTERMINATION, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_UNSUPPORTED
+        mission_proto.upload_mission(conn, 2, planned_items(fleet, 2), STEP_TIMEOUT_S)
+        assert command.send_command(conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
     finally:
         conn.close()
 
@@ -166,12 +169,12 @@ def test_commands_answer_with_the_protocol_result(fleet):
 def test_out_of_range_and_unknown_parameters_are_rejected(fleet):
     conn = connect(fleet)
     try:
-        before = gcs.get_param(conn, VEHICLE, "PF_K1", STEP_TIMEOUT_S)
-        with pytest.raises(gcs.ParamRejected):
-            gcs.set_param(conn, VEHICLE, "PF_K1", 1000.0, STEP_TIMEOUT_S)
-        assert gcs.get_param(conn, VEHICLE, "PF_K1", STEP_TIMEOUT_S) == before
-        with pytest.raises(gcs.GcsError):
-            gcs.set_param(conn, VEHICLE, "NO_SUCH_PARAM", 1.0, STEP_TIMEOUT_S)
+        before = param_proto.get_param(conn, VEHICLE, "PF_K1", STEP_TIMEOUT_S)
+        with pytest.raises(param_proto.ParamRejected):
+            param_proto.set_param(conn, VEHICLE, "PF_K1", 1000.0, STEP_TIMEOUT_S)
+        assert param_proto.get_param(conn, VEHICLE, "PF_K1", STEP_TIMEOUT_S) == before
+        with pytest.raises(link.GcsError):
+            param_proto.set_param(conn, VEHICLE, "NO_SUCH_PARAM", 1.0, STEP_TIMEOUT_S)
     finally:
         conn.close()
 
@@ -195,7 +198,7 @@ def test_garbage_and_bad_crc_frames_are_dropped_and_counted(fleet):
                 break
         assert status.errors_comm >= before + 2
         # and the vehicle still answers
-        assert gcs.get_param(conn, VEHICLE, "PF_K1", STEP_TIMEOUT_S) > 0
+        assert param_proto.get_param(conn, VEHICLE, "PF_K1", STEP_TIMEOUT_S) > 0
     finally:
         raw.close()
         conn.close()
@@ -205,15 +208,15 @@ def test_a_parameter_set_persists_across_an_autopilot_restart(tmp_path):
     with idle_fleet(tmp_path) as f:
         conn = connect(f)
         try:
-            assert gcs.set_param(conn, VEHICLE, "PF_K2", 0.45, STEP_TIMEOUT_S) == pytest.approx(0.45)
+            assert param_proto.set_param(conn, VEHICLE, "PF_K2", 0.45, STEP_TIMEOUT_S) == pytest.approx(0.45)
         finally:
             conn.close()
     # The same run folder holds the vehicles' parameter files: a new autopilot reads them.
     with idle_fleet(tmp_path) as f:
         conn, other = connect(f), connect(f, vehicle_id=2)
         try:
-            assert gcs.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.45)
-            assert gcs.get_param(other, 2, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)  # untouched
+            assert param_proto.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.45)
+            assert param_proto.get_param(other, 2, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)  # untouched
         finally:
             conn.close()
             other.close()
@@ -229,20 +232,20 @@ def test_signed_vehicle_accepts_only_correctly_signed_commands(tmp_path):
         for key in (None, WRONG_KEY):
             conn = connect(f, key=key)
             try:
-                with pytest.raises(gcs.GcsError):
-                    gcs.send_command(conn, VEHICLE, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], QUICK_TIMEOUT_S)
-                with pytest.raises(gcs.GcsError):
-                    gcs.set_param(conn, VEHICLE, "PF_K2", 0.5, QUICK_TIMEOUT_S)
+                with pytest.raises(link.GcsError):
+                    command.send_command(conn, VEHICLE, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], QUICK_TIMEOUT_S)
+                with pytest.raises(link.GcsError):
+                    param_proto.set_param(conn, VEHICLE, "PF_K2", 0.5, QUICK_TIMEOUT_S)
             finally:
                 conn.close()
         conn = connect(f, key=KEY)
         try:
-            assert gcs.send_command(conn, VEHICLE, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], STEP_TIMEOUT_S) \
+            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], STEP_TIMEOUT_S) \
                 == mav.MAV_RESULT_ACCEPTED
             hb = _recv(conn, "HEARTBEAT")
             assert hb.get_signed()  # the vehicle signs what it sends
             assert hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
-            assert gcs.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)
+            assert param_proto.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)
         finally:
             conn.close()
 
@@ -250,7 +253,7 @@ def test_signed_vehicle_accepts_only_correctly_signed_commands(tmp_path):
 def test_unsigned_vehicle_accepts_unsigned_commands(fleet):
     conn = connect(fleet, vehicle_id=2)
     try:
-        assert gcs.send_command(conn, 2, mav.MAV_CMD_REQUEST_MESSAGE, [mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION],
+        assert command.send_command(conn, 2, mav.MAV_CMD_REQUEST_MESSAGE, [mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION],
                                 STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
         version = _recv(conn, "AUTOPILOT_VERSION")
         for cap in ("MISSION_INT", "COMMAND_INT", "MAVLINK2"):

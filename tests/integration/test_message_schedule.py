@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import pytest
 
-from gcs_tools import mavlink_client as gcs
+from gcs_tools.client import command
+from gcs_tools.client import core as link
 from messages.dialect import install, load
 from autopilot.mavlink.endpoint import SIM_EPOCH_UNIX_S
 from autopilot.mavlink.telemetry import DEFAULT_STREAM_RATES_HZ
@@ -64,16 +65,16 @@ def schedule_run(tmp_path_factory):
     sc = scenario(vehicles=1, no_mission=True, speedup=TEST_SPEEDUP, duration_s=3600.0)
     out = tmp_path_factory.mktemp("schedule") / "run"
     with BackgroundFleet(sc, out) as fleet:
-        conn = gcs.vehicle_connection(VEHICLE, "127.0.0.1", sc.mavlink_port_base)
+        conn = link.vehicle_connection(VEHICLE, "127.0.0.1", sc.mavlink_port_base)
         try:
             wait_for_vehicle_time(conn, SETTLE_S + DEFAULT_WINDOW_S)
             interval_us = round(US_PER_S / NEW_ATTITUDE_HZ)
-            assert gcs.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
                                     [mav.MAVLINK_MSG_ID_ATTITUDE, interval_us], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-            assert gcs.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
                                     [mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
             # Faster than the 20 Hz base loop cannot be honoured: refused, nothing changes.
-            assert gcs.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
+            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
                                     [mav.MAVLINK_MSG_ID_SYS_STATUS, 10_000], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
             changed_ms = wait_for_vehicle_time(conn, 0)
             wait_for_vehicle_time(conn, changed_ms / MS_PER_S + AFTER_CHANGE_S + 2.0)
