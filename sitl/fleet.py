@@ -35,13 +35,13 @@ import can
 import numpy as np
 
 from autopilot.mission.geo import GeodeticOrigin
-from autopilot.mission.path import Path, build_path
 from autopilot.mission.wpl import mission_from_items, read_wpl
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from sitl.dynamics import medusa
 from sitl.ground_setup import GroundSetup
 from sitl.pacer import Pacer, wall_clock_s
+from sitl.path_geometry import ReferencePath, reference_path
 from sitl.run_log import RunLog
 from sitl.acoustic.network import AcousticNetwork
 from sitl.scenario import Scenario, load_scenario, parse_speedup
@@ -53,11 +53,12 @@ HELLO_TIMEOUT_S = 30.0
 SHUTDOWN_TIMEOUT_S = 5.0
 
 
-def plan_missions(scenario: Scenario, out_dir: FsPath) -> list[Path]:
+def plan_missions(scenario: Scenario, out_dir: FsPath) -> list[ReferencePath]:
     """Write each vehicle's mission file; return the planned path each file describes.
 
-    The paths are rebuilt from the files with the autopilot's own planner, so the
-    truth cross-track is measured against exactly the path the vehicle was given.
+    The paths are rebuilt from the files (the waypoints and turn radii the vehicle is
+    given) with the simulator's own geometry, so that the truth cross-track is measured
+    against the vehicle's path without the autopilot's code doing the measuring.
     """
     lm = scenario.lawnmower
     origin = GeodeticOrigin(scenario.origin_lat_deg, scenario.origin_lon_deg)
@@ -76,16 +77,15 @@ def plan_missions(scenario: Scenario, out_dir: FsPath) -> list[Path]:
     paths = []
     for f in files:
         mission = mission_from_items(read_wpl(f), origin, lm.speed_m_s)
-        paths.append(build_path(mission.waypoints_ne_m, mission.turn_radii_m))
+        paths.append(reference_path(mission.waypoints_ne_m, mission.turn_radii_m))
     return paths
 
 
-def initial_states(scenario: Scenario, paths: list[Path]) -> np.ndarray:
+def initial_states(scenario: Scenario, paths: list[ReferencePath]) -> np.ndarray:
     states = np.zeros((scenario.vehicles, 6))
     for i, path in enumerate(paths):
         st = scenario.start(i)
-        n0, e0 = path.point(0.0)
-        h = path.heading_rad(0.0)
+        n0, e0, h = path.pose(0.0)
         states[i, medusa.X_M] = n0 + st.along_m * math.cos(h) - st.right_m * math.sin(h)
         states[i, medusa.Y_M] = e0 + st.along_m * math.sin(h) + st.right_m * math.cos(h)
         states[i, medusa.PSI_RAD] = math.atan2(math.sin(h + math.radians(st.heading_error_deg)),
@@ -155,7 +155,7 @@ class Fleet:
         self.server: socket.socket | None = None
         self.world: World | None = None
         self.run_log: RunLog | None = None
-        self.paths: list[Path] = []
+        self.paths: list[ReferencePath] = []
         self.acoustic: AcousticNetwork | None = None
         self.uploads: dict[int, FsPath] = {}  # vehicle id -> mission file the ground station uploads
         self.wall_time_s = 0.0

@@ -8,7 +8,8 @@ Writes, for vehicle i:
   (python-can's CanutilsLogWriter), timestamps in simulated seconds.
 
 Keeps the cross-track statistics that `report.json` gives (RMS on the straight legs,
-after a settling time).
+after a settling time).  The truth cross-track and progress are measured on the
+simulator's own path of each mission (sitl.path_geometry), not with the autopilot's code.
 """
 
 from __future__ import annotations
@@ -20,10 +21,10 @@ from pathlib import Path as FsPath
 
 import can
 
-from autopilot.mission.path import Path
 from messages import lockstep as ls
 from sitl.coordination_metrics import CoordinationMetrics
 from sitl.dynamics import medusa
+from sitl.path_geometry import ReferencePath
 
 CSV_COLUMNS = (
     "t_s", "north_m", "east_m", "psi_rad", "u_m_s", "v_m_s", "r_rad_s",
@@ -58,7 +59,7 @@ class CrossTrackStats:
 
 @dataclass
 class VehicleTrack:
-    path: Path | None
+    path: ReferencePath | None
     s_hint_m: float | None = None
     stats: CrossTrackStats = field(default_factory=CrossTrackStats)
     mission_started_s: float | None = None  # first row with the mission running
@@ -82,7 +83,7 @@ def _f(x: float, digits: int = 4) -> str:
 
 
 class RunLog:
-    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[Path | None], can_channel_labels: list[str],
+    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[ReferencePath | None], can_channel_labels: list[str],
                  coord_converged_m: float = 1.0, coord_steady_after_s: float = 0.0) -> None:
         out_dir.mkdir(parents=True, exist_ok=True)
         self.out_dir = out_dir
@@ -165,12 +166,12 @@ class RunLog:
         if track.s_hint_m is None:
             s = track.path.closest_s(north_m, east_m)
         else:
-            s = track.path.closest_s(north_m, east_m, s_hint=track.s_hint_m, window_m=CLOSEST_POINT_WINDOW_M)
+            s = track.path.closest_s(north_m, east_m, near_s_m=track.s_hint_m, window_m=CLOSEST_POINT_WINDOW_M)
         track.s_hint_m = s
         # Past either end of the path the distance is not a cross-track error.
         if s <= 0.0 or s >= track.path.length_m:
             return None, False
-        return track.path.cross_track_m(north_m, east_m, s_hint=s), track.path.is_straight(s)
+        return track.path.cross_track_m(north_m, east_m, s), track.path.on_straight(s)
 
     def close(self) -> None:
         self._fleet_file.close()
