@@ -9,6 +9,7 @@ is complete or the duration is reached, then stops everything (also on Ctrl-C) a
 writes the run folder DIR:
 
     report.json                 seed, times, real-time factor, per-vehicle metrics
+                                (built by sitl.fleet_report)
     vehicle_<i>.csv             truth and the autopilot's belief, side by side
     vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
     vehicle_<i>_autopilot.log   the autopilot process's own output
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import math
 import os
 import socket
@@ -39,6 +39,7 @@ from autopilot.mission.wpl import mission_from_items, read_wpl
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from sitl.dynamics import medusa
+from sitl.fleet_report import ProcessMetrics, build_report, measure_processes, summary_table, write_report
 from sitl.ground_setup import GroundSetup
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.path_geometry import ReferencePath, reference_path
@@ -122,27 +123,6 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
     return subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
 
-def peak_rss_mb(pid: int) -> float | None:
-    """Peak resident memory (VmHWM) of a live process, from /proc."""
-    try:
-        for line in FsPath(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
-
-
-def cpu_time_s(pid: int) -> float | None:
-    """User + system CPU seconds a live process has used so far, from /proc."""
-    try:
-        # Fields after the parenthesised command name; utime and stime are the 12th and 13th.
-        fields = FsPath(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, IndexError, ValueError):
-        return None
-
-
 class Fleet:
     """Owns every process and socket of one run; `close()` leaves nothing behind."""
 
@@ -159,9 +139,7 @@ class Fleet:
         self.acoustic: AcousticNetwork | None = None
         self.uploads: dict[int, FsPath] = {}  # vehicle id -> mission file the ground station uploads
         self.wall_time_s = 0.0
-        self.peak_rss_mb: dict[str, float | None] = {}
-        # Where the time goes: CPU seconds of the world process and of all autopilots together.
-        self.cpu_time_s: dict[str, float | None] = {}
+        self.process_metrics = ProcessMetrics()
 
     def say(self, text: str) -> None:
         if not self.quiet:
@@ -235,7 +213,7 @@ class Fleet:
             self.world.run(self.scenario.duration_s)
         finally:
             self.wall_time_s = wall_clock_s() - t0
-            self._measure_memory()
+            self._measure_processes()
 
     def _ground_setup(self) -> None:
         """Step the world at the setup pace while the ground station uploads and starts."""
@@ -273,52 +251,15 @@ class Fleet:
                 parts.append(f"v{vid}: {pct:5.1f}%")
         self.say(f"t={world.t_s:7.1f} s  " + "  ".join(parts))
 
-    def _measure_memory(self) -> None:
-        self.peak_rss_mb["world"] = peak_rss_mb(os.getpid())
-        aps = [peak_rss_mb(p.pid) for p in self.processes.values() if p.poll() is None]
-        aps = [m for m in aps if m is not None]
-        self.peak_rss_mb["autopilot_max"] = max(aps) if aps else None
-        self.cpu_time_s["world"] = cpu_time_s(os.getpid())
-        cpus = [cpu_time_s(p.pid) for p in self.processes.values() if p.poll() is None]
-        cpus = [c for c in cpus if c is not None]
-        self.cpu_time_s["autopilots_total"] = sum(cpus) if cpus else None
+    def _measure_processes(self) -> None:
+        live = [p.pid for p in self.processes.values() if p.poll() is None]
+        self.process_metrics = measure_processes(os.getpid(), live)
 
     def report(self) -> dict:
-        assert self.world is not None and self.run_log is not None
-        w = self.world
-        vehicles = {}
-        for i in range(w.n):
-            vid = i + 1
-            ap = w.autopilots.get(i)
-            stats = self.run_log.tracks[i].stats
-            vehicles[str(vid)] = {
-                "cross_track_rms_m": stats.rms_m,
-                "cross_track_max_m": stats.max_abs_m if stats.samples else None,
-                "cross_track_samples": stats.samples,
-                "mission_complete": bool(ap is not None and ap.belief.mission_state == ls.MISSION_COMPLETE),
-                "progress_m": ap.belief.s_m if ap else 0.0,
-                "path_length_m": self.paths[i].length_m,
-                "autopilot_alive": bool(ap is not None and ap.alive),
-                "dropped_at_s": (ap.dropped_at_us / 1e6) if ap and ap.dropped_at_us is not None else None,
-                "drop_reason": ap.drop_reason if ap else "never connected",
-                "esc_timeouts": sum(e.timeouts for e in w.vbus[i].escs),
-                "can_frames": self.run_log.can_frames[i],
-                "can_rejected": dict(w.vbus[i].decoder.rejected),
-                **self.acoustic.vehicle_metrics(i, w.t_s),
-            }
-        return {
-            "seed": self.scenario.seed,
-            "vehicles_count": w.n,
-            "sim_time_s": w.t_s,
-            "wall_time_s": self.wall_time_s,
-            "real_time_factor": w.t_s / self.wall_time_s if self.wall_time_s > 0 else None,
-            "speedup": "max" if self.scenario.speedup is None else self.scenario.speedup,
-            "peak_rss_mb": self.peak_rss_mb,
-            "cpu_time_s": self.cpu_time_s,
-            "comms": self.scenario.comms,
-            "fleet": self.run_log.coordination.summary(),
-            "vehicles": vehicles,
-        }
+        """The run's report (see sitl.fleet_report)."""
+        assert self.world is not None and self.run_log is not None and self.acoustic is not None
+        return build_report(self.scenario, self.world, self.run_log, self.paths, self.acoustic,
+                            self.wall_time_s, self.process_metrics)
 
     def close(self) -> None:
         if self.world is not None:
@@ -354,26 +295,8 @@ def run_fleet(scenario: Scenario, out_dir: FsPath | str, quiet: bool = False) ->
         report = fleet.report()
     finally:
         fleet.close()
-    (fleet.out_dir / "report.json").write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    write_report(report, fleet.out_dir)
     return report
-
-
-def summary_table(report: dict) -> str:
-    rows = [f"{'vehicle':>7} {'complete':>8} {'cross-track RMS m':>18} {'max m':>7} {'progress m':>11} {'alive':>6}"]
-    for vid, v in sorted(report["vehicles"].items(), key=lambda kv: int(kv[0])):
-        rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
-        mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
-        rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} {v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
-    fleet = report.get("fleet") or {}
-    if fleet.get("converged_s") is not None:
-        broadcasts = sum(v.get("broadcasts", 0) for v in report["vehicles"].values())
-        rows.append(f"coordination ({report.get('comms')}): converged after {fleet['converged_s']:.1f} s, "
-                    f"error RMS {fleet['coordination_error_rms_m']:.3f} m, max {fleet['coordination_error_max_m']:.3f} m; "
-                    f"{broadcasts} acoustic broadcasts")
-    rtf = report["real_time_factor"]
-    rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "
-                f"{rtf:.1f}x real time" if rtf else "")
-    return "\n".join(rows)
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:

@@ -1,0 +1,139 @@
+"""The fleet run's report: process metrics, ``report.json`` and the summary table.
+
+Reads:  at the end of a run, the world (simulated time, autopilot endpoints, CAN buses),
+        the run log (cross-track statistics, CAN frame counts, coordination metrics), the
+        acoustic network's per-vehicle metrics, the planned paths, and /proc for the CPU
+        time and peak memory of the world process and of the live autopilot processes.
+Writes: ``report.json`` in the run folder (:func:`write_report`); :func:`summary_table`
+        gives the text the launcher prints.
+Parameters: none of its own; the scenario's seed, speed-up and comms are copied in.
+
+report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
+peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, fleet
+(coordination summary) and vehicles (by id: cross-track RMS, max and samples, mission
+completion and progress, path length, liveness, ESC timeouts, CAN counters, acoustic).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any, Sequence
+
+from messages import lockstep as ls
+from sitl.acoustic.network import AcousticNetwork
+from sitl.path_geometry import ReferencePath
+from sitl.run_log import RunLog
+from sitl.scenario import Scenario
+from sitl.world import US_PER_S, World
+
+REPORT_FILE = "report.json"
+KIB_PER_MIB = 1024.0
+#: /proc/<pid>/stat fields after the command name: utime and stime are the 12th and 13th.
+_UTIME_FIELD, _STIME_FIELD = 11, 12
+
+
+def peak_rss_mb(pid: int) -> float | None:
+    """Peak resident memory (VmHWM) of a live process, from /proc, MiB."""
+    try:
+        for line in FsPath(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / KIB_PER_MIB
+    except OSError:
+        return None
+    return None
+
+
+def cpu_time_s(pid: int) -> float | None:
+    """User + system CPU seconds a live process has used so far, from /proc."""
+    try:
+        fields = FsPath(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+        return (int(fields[_UTIME_FIELD]) + int(fields[_STIME_FIELD])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+@dataclass
+class ProcessMetrics:
+    """Where the memory and the time went: the world process and the autopilots together."""
+
+    peak_rss_mb: dict[str, float | None] = field(default_factory=dict)
+    cpu_time_s: dict[str, float | None] = field(default_factory=dict)
+
+
+def measure_processes(world_pid: int, autopilot_pids: Sequence[int]) -> ProcessMetrics:
+    """Peak memory and CPU time of the world and of the (still live) autopilot processes."""
+    rss = [m for m in (peak_rss_mb(pid) for pid in autopilot_pids) if m is not None]
+    cpus = [c for c in (cpu_time_s(pid) for pid in autopilot_pids) if c is not None]
+    return ProcessMetrics(
+        peak_rss_mb={"world": peak_rss_mb(world_pid), "autopilot_max": max(rss) if rss else None},
+        cpu_time_s={"world": cpu_time_s(world_pid),
+                    "autopilots_total": sum(cpus) if cpus else None},
+    )
+
+
+def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Sequence[ReferencePath],
+                 acoustic: AcousticNetwork, wall_time_s: float, processes: ProcessMetrics) -> dict[str, Any]:
+    """The report of one run, as report.json holds it."""
+    w = world
+    vehicles = {}
+    for i in range(w.n):
+        vid = i + 1
+        ap = w.autopilots.get(i)
+        stats = run_log.tracks[i].stats
+        vehicles[str(vid)] = {
+            "cross_track_rms_m": stats.rms_m,
+            "cross_track_max_m": stats.max_abs_m if stats.samples else None,
+            "cross_track_samples": stats.samples,
+            "mission_complete": bool(ap is not None and ap.belief.mission_state == ls.MISSION_COMPLETE),
+            "progress_m": ap.belief.s_m if ap else 0.0,
+            "path_length_m": paths[i].length_m,
+            "autopilot_alive": bool(ap is not None and ap.alive),
+            "dropped_at_s": (ap.dropped_at_us / US_PER_S) if ap and ap.dropped_at_us is not None else None,
+            "drop_reason": ap.drop_reason if ap else "never connected",
+            "esc_timeouts": sum(e.timeouts for e in w.vbus[i].escs),
+            "can_frames": run_log.can_frames[i],
+            "can_rejected": dict(w.vbus[i].decoder.rejected),
+            **acoustic.vehicle_metrics(i, w.t_s),
+        }
+    return {
+        "seed": scenario.seed,
+        "vehicles_count": w.n,
+        "sim_time_s": w.t_s,
+        "wall_time_s": wall_time_s,
+        "real_time_factor": w.t_s / wall_time_s if wall_time_s > 0 else None,
+        "speedup": "max" if scenario.speedup is None else scenario.speedup,
+        "peak_rss_mb": processes.peak_rss_mb,
+        "cpu_time_s": processes.cpu_time_s,
+        "comms": scenario.comms,
+        "fleet": run_log.coordination.summary(),
+        "vehicles": vehicles,
+    }
+
+
+def write_report(report: dict[str, Any], out_dir: FsPath) -> FsPath:
+    """Write report.json (sorted keys, so that runs compare line by line); its path."""
+    path = FsPath(out_dir) / REPORT_FILE
+    path.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def summary_table(report: dict[str, Any]) -> str:
+    """The per-vehicle table, the coordination result and the speed of the run, as text."""
+    rows = [f"{'vehicle':>7} {'complete':>8} {'cross-track RMS m':>18} {'max m':>7} {'progress m':>11} {'alive':>6}"]
+    for vid, v in sorted(report["vehicles"].items(), key=lambda kv: int(kv[0])):
+        rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
+        mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
+        rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} {v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
+    fleet = report.get("fleet") or {}
+    if fleet.get("converged_s") is not None:
+        broadcasts = sum(v.get("broadcasts", 0) for v in report["vehicles"].values())
+        rows.append(f"coordination ({report.get('comms')}): converged after {fleet['converged_s']:.1f} s, "
+                    f"error RMS {fleet['coordination_error_rms_m']:.3f} m, max {fleet['coordination_error_max_m']:.3f} m; "
+                    f"{broadcasts} acoustic broadcasts")
+    rtf = report["real_time_factor"]
+    rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "
+                f"{rtf:.1f}x real time" if rtf else "")
+    return "\n".join(rows)
