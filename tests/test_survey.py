@@ -70,8 +70,19 @@ def test_turn_radii_shrink_inside_and_grow_outside():
 
 
 def test_large_offset_is_fine_when_no_turn_has_it_inside():
-    plan_lawnmower(1, LEG_M, SPACING_M, R_M, lateral_offset_m=50.0)
-    plan_lawnmower(2, LEG_M, SPACING_M, R_M, lateral_offset_m=-R_M)  # outside the right turn
+    # One leg has no turn: any offset is just a parallel lane, to the right of travel.
+    wps, radii = plan_lawnmower(1, LEG_M, SPACING_M, R_M, lateral_offset_m=50.0)
+    assert wps == [pytest.approx((0.0, 50.0)), pytest.approx((LEG_M, 50.0))]
+    assert radii == [0.0, 0.0]
+    # An offset of R to the left is on the outside of the right turn: its radius doubles,
+    # and the path stays exactly R left of the reference all the way round.
+    wps, radii = plan_lawnmower(2, LEG_M, SPACING_M, R_M, lateral_offset_m=-R_M)
+    assert radii == pytest.approx([0.0, 2 * R_M, 2 * R_M, 0.0])
+    ref = build_path(*plan_lawnmower(2, LEG_M, SPACING_M, R_M))
+    veh = build_path(wps, radii)
+    assert veh.length_m == pytest.approx(2 * LEG_M + math.pi * (2 * R_M))  # legs, semicircle of 2R
+    for s in np.linspace(0.0, veh.length_m, 501):
+        assert ref.cross_track_m(*veh.point(s)) == pytest.approx(-R_M, abs=1e-9)
 
 
 @pytest.mark.parametrize("kw, match", [

@@ -1,13 +1,33 @@
 """Issue 2 acceptance: the demo fleet completes, runs are deterministic, report contract."""
 
 import json
+import math
 
+import pytest
+
+from messages import lockstep as ls
 from sitl.fleet import run_fleet
+from sitl.run_log import CROSS_TRACK_SETTLE_S
 from sitl.scenario import FaultSpec
 
 from .fleet_helpers import read_csv, scenario
 
 SHORT_S = 120.0
+#: Path-following target of the demo (sensor noise on): truth cross-track RMS on the legs, m.
+DEMO_CROSS_TRACK_RMS_M = 0.3
+#: The CSV prints the cross-track with 4 decimals.
+CSV_RESOLUTION_M = 1e-4
+
+
+def _cross_track_from_csv(rows):
+    """The report's cross-track statistics, recomputed from the truth column of the CSV:
+    straight legs only, from CROSS_TRACK_SETTLE_S after the mission started."""
+    active = [r for r in rows if r["mission_state"] == str(ls.MISSION_ACTIVE)]
+    started_s = float(active[0]["t_s"])
+    errors = [float(r["cross_track_m"]) for r in active
+              if r["on_straight"] == "1" and r["cross_track_m"] != ""
+              and float(r["t_s"]) - started_s >= CROSS_TRACK_SETTLE_S]
+    return math.sqrt(sum(e * e for e in errors) / len(errors)), max(map(abs, errors)), len(errors)
 
 
 def test_demo_fleet_completes_and_writes_the_run_folder(tmp_path):
@@ -19,8 +39,12 @@ def test_demo_fleet_completes_and_writes_the_run_folder(tmp_path):
     assert set(on_disk["vehicles"]) == {"1", "2", "3"}
     for vid, v in on_disk["vehicles"].items():
         assert v["mission_complete"], vid
-        assert v["cross_track_rms_m"] is not None
         rows = read_csv(tmp_path / f"vehicle_{vid}.csv")
+        rms_m, max_m, samples = _cross_track_from_csv(rows)
+        assert v["cross_track_samples"] == samples > 0
+        assert v["cross_track_rms_m"] == pytest.approx(rms_m, abs=CSV_RESOLUTION_M)
+        assert v["cross_track_max_m"] == pytest.approx(max_m, abs=CSV_RESOLUTION_M)
+        assert 0.0 < v["cross_track_rms_m"] <= DEMO_CROSS_TRACK_RMS_M, vid
         assert rows[0]["est_north_m"] != ""  # belief beside truth
         assert (tmp_path / f"vehicle_{vid}_can.log").stat().st_size > 0
     # the run ends when the missions do, well before the scenario's duration limit
