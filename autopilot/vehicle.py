@@ -173,14 +173,14 @@ class Vehicle:
     # ---------------------------------------------------------- sensors
     def ingest_reading(self, r: ls.SensorSample) -> None:
         t_s = r.t_us * 1e-6
-        if r.kind == ls.SENSOR_POSITION:
-            self.nav.update_position(t_s, r.value0, r.value1)
-        elif r.kind == ls.SENSOR_HEADING:
-            self.nav.update_heading(t_s, r.value0)
-        elif r.kind == ls.SENSOR_SURGE_SPEED:
-            self.nav.update_surge_speed(t_s, r.value0)
-        elif r.kind == ls.SENSOR_YAW_RATE:
-            self.nav.update_yaw_rate(t_s, r.value0)
+        if isinstance(r, ls.PositionSample):
+            self.nav.update_position(t_s, r.north_m, r.east_m)
+        elif isinstance(r, ls.HeadingSample):
+            self.nav.update_heading(t_s, r.heading_rad)
+        elif isinstance(r, ls.SurgeSpeedSample):
+            self.nav.update_surge_speed(t_s, r.surge_speed_m_s)
+        elif isinstance(r, ls.YawRateSample):
+            self.nav.update_yaw_rate(t_s, r.yaw_rate_rad_s)
         else:
             self.readings_rejected += 1
 

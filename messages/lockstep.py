@@ -25,6 +25,7 @@ from __future__ import annotations
 import socket
 import struct
 from dataclasses import dataclass
+from typing import ClassVar
 
 PROTOCOL_VERSION = 2
 
@@ -38,7 +39,7 @@ _LEN = struct.Struct("<I")
 _HELLO = struct.Struct("<BBBIQ")
 # TICK (world -> autopilot): type, seq, t_us, world CAN sender id, world CAN tx count, n readings
 _TICK = struct.Struct("<BIQIIH")
-# one sensor reading: kind, t_us, two values (unused ones are 0.0)
+# one sensor reading: kind, t_us, two values (see the *Sample classes; unused ones are 0.0)
 _READING = struct.Struct("<BQdd")
 # DONE (autopilot -> world): type, seq, CAN tx count, then the belief record
 _DONE = struct.Struct("<BII")
@@ -66,11 +67,12 @@ class PeerClosed(ConnectionError):
     """The peer closed the connection (for an autopilot: it exited)."""
 
 
-# Sensor kinds in TICK readings (the navigation hardware the vehicle has).
-SENSOR_POSITION = 1     # value0 north_m, value1 east_m (GNSS / USBL fix)
-SENSOR_HEADING = 2      # value0 psi_rad (AHRS)
-SENSOR_SURGE_SPEED = 3  # value0 u_m_s through water (DVL / speed log)
-SENSOR_YAW_RATE = 4     # value0 r_rad_s (gyro)
+# Sensor kinds in TICK readings (the navigation hardware the vehicle has); the *Sample
+# classes below say what each carries.
+SENSOR_POSITION = 1
+SENSOR_HEADING = 2
+SENSOR_SURGE_SPEED = 3
+SENSOR_YAW_RATE = 4
 
 # Mission states reported in the belief record.
 MISSION_IDLE = 0
@@ -86,11 +88,69 @@ class Hello:
 
 
 @dataclass(frozen=True)
-class SensorSample:
-    kind: int
+class PositionSample:
+    """A position fix in the local frame (GNSS at the surface, USBL under water)."""
+
+    kind: ClassVar[int] = SENSOR_POSITION
     t_us: int
-    value0: float
-    value1: float = 0.0
+    north_m: float
+    east_m: float
+
+
+@dataclass(frozen=True)
+class HeadingSample:
+    """Heading (yaw) from the AHRS, rad, wrapped to (-pi, pi]."""
+
+    kind: ClassVar[int] = SENSOR_HEADING
+    t_us: int
+    heading_rad: float
+
+
+@dataclass(frozen=True)
+class SurgeSpeedSample:
+    """Surge speed through the water (DVL or speed log), m/s."""
+
+    kind: ClassVar[int] = SENSOR_SURGE_SPEED
+    t_us: int
+    surge_speed_m_s: float
+
+
+@dataclass(frozen=True)
+class YawRateSample:
+    """Yaw rate from the gyro, rad/s."""
+
+    kind: ClassVar[int] = SENSOR_YAW_RATE
+    t_us: int
+    yaw_rate_rad_s: float
+
+
+#: One reading of the vehicle's navigation hardware, stamped with when it was taken.
+SensorSample = PositionSample | HeadingSample | SurgeSpeedSample | YawRateSample
+
+
+def _reading_values(r: SensorSample) -> tuple[float, float]:
+    """The two wire values of a reading (the second is 0.0 for single-valued sensors)."""
+    if isinstance(r, PositionSample):
+        return r.north_m, r.east_m
+    if isinstance(r, HeadingSample):
+        return r.heading_rad, 0.0
+    if isinstance(r, SurgeSpeedSample):
+        return r.surge_speed_m_s, 0.0
+    if isinstance(r, YawRateSample):
+        return r.yaw_rate_rad_s, 0.0
+    raise TypeError(f"not a sensor sample: {r!r}")
+
+
+def _decode_reading(kind: int, t_us: int, value0: float, value1: float) -> SensorSample:
+    if kind == SENSOR_POSITION:
+        return PositionSample(t_us, north_m=value0, east_m=value1)
+    if kind == SENSOR_HEADING:
+        return HeadingSample(t_us, heading_rad=value0)
+    if kind == SENSOR_SURGE_SPEED:
+        return SurgeSpeedSample(t_us, surge_speed_m_s=value0)
+    if kind == SENSOR_YAW_RATE:
+        return YawRateSample(t_us, yaw_rate_rad_s=value0)
+    raise ProtocolError(f"unknown sensor kind {kind} in TICK")
 
 
 @dataclass(frozen=True)
@@ -145,7 +205,7 @@ def encode_hello(h: Hello) -> bytes:
 
 def encode_tick(t: Tick) -> bytes:
     parts = [_TICK.pack(FRAME_TICK, t.seq, t.t_us, t.world_can_sender_id, t.world_can_tx_count, len(t.readings))]
-    parts.extend(_READING.pack(r.kind, r.t_us, r.value0, r.value1) for r in t.readings)
+    parts.extend(_READING.pack(r.kind, r.t_us, *_reading_values(r)) for r in t.readings)
     parts.append(_COUNT.pack(len(t.modem_rx)))
     for rx in t.modem_rx:
         parts.append(_MODEM_RX.pack(rx.rx_t_us, _checked_len(rx.data)))
@@ -186,7 +246,7 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
             pos = _TICK.size
             readings = []
             for _i in range(n):
-                readings.append(SensorSample(*_READING.unpack_from(payload, pos)))
+                readings.append(_decode_reading(*_READING.unpack_from(payload, pos)))
                 pos += _READING.size
             (n_rx,) = _COUNT.unpack_from(payload, pos)
             pos += _COUNT.size

@@ -46,7 +46,7 @@ import numpy as np
 from messages import dronecan_codec as codec
 from messages import lockstep as ls
 from sitl.devices.esc import EscNode
-from sitl.devices.nav_sensors import NavSensorSuite
+from sitl.devices.nav_sensors import NavSensorSuite, lockstep_sample
 from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
@@ -249,10 +249,7 @@ class World:
             ap = self.autopilots.get(i)
             readings = suite.sample(self.t_us, self.state[i])
             if ap is not None and ap.alive and readings:
-                ap.pending.extend(
-                    ls.SensorSample(int(r.kind), r.t_us, r.values[0], r.values[1] if len(r.values) > 1 else 0.0)
-                    for r in readings
-                )
+                ap.pending.extend(lockstep_sample(r) for r in readings)
         self.acoustic.step(self.t_us, self.state[:, MEDIUM_XY_COLUMNS])
         for i in range(self.n):
             rx = self.acoustic.take_received(i)

@@ -1,6 +1,7 @@
 """Lockstep frames round-trip and malformed ones are refused."""
 
 import socket
+import struct
 
 import pytest
 
@@ -12,9 +13,37 @@ def roundtrip(frame: bytes):
 
 
 def test_tick_roundtrip():
-    t = ls.Tick(7, 1_230_000, 99, 12, (ls.SensorSample(ls.SENSOR_POSITION, 1_220_000, 1.5, -2.25),
-                                       ls.SensorSample(ls.SENSOR_HEADING, 1_225_000, 0.5)))
+    t = ls.Tick(7, 1_230_000, 99, 12, (ls.PositionSample(1_220_000, north_m=1.5, east_m=-2.25),
+                                       ls.HeadingSample(1_225_000, heading_rad=0.5),
+                                       ls.SurgeSpeedSample(1_226_000, surge_speed_m_s=0.48),
+                                       ls.YawRateSample(1_227_000, yaw_rate_rad_s=-0.03)))
     assert roundtrip(ls.encode_tick(t)) == t
+
+
+def test_each_reading_decodes_to_its_own_named_fields():
+    t = ls.Tick(1, 2, 3, 4, (ls.PositionSample(10, north_m=3.0, east_m=-4.0), ls.YawRateSample(11, yaw_rate_rad_s=0.2)))
+    pos, rate = roundtrip(ls.encode_tick(t)).readings
+    assert isinstance(pos, ls.PositionSample) and (pos.t_us, pos.north_m, pos.east_m) == (10, 3.0, -4.0)
+    assert isinstance(rate, ls.YawRateSample) and rate.yaw_rate_rad_s == 0.2
+
+
+def test_reading_wire_layout_is_kind_time_and_two_doubles():
+    """The typed samples keep the wire of protocol version 2: kind u8, t_us u64, two f64."""
+    frame = ls.encode_tick(ls.Tick(1, 2, 3, 4, (ls.PositionSample(1_000, north_m=1.25, east_m=-0.5),
+                                                ls.HeadingSample(2_000, heading_rad=0.75))))
+    header = struct.calcsize("<IBIQIIH")
+    reading = struct.Struct("<BQdd")
+    first = reading.unpack_from(frame, header)
+    second = reading.unpack_from(frame, header + reading.size)
+    assert first == (ls.SENSOR_POSITION, 1_000, 1.25, -0.5)
+    assert second == (ls.SENSOR_HEADING, 2_000, 0.75, 0.0)
+
+
+def test_unknown_sensor_kind_is_a_protocol_error():
+    frame = bytearray(ls.encode_tick(ls.Tick(1, 2, 3, 4, (ls.HeadingSample(5, heading_rad=0.1),))))
+    frame[4 + struct.calcsize("<BIQIIH")] = 99  # the reading's kind byte
+    with pytest.raises(ls.ProtocolError, match="sensor kind 99"):
+        ls.decode(bytes(frame[4:]))
 
 
 def test_done_roundtrip():
@@ -23,7 +52,7 @@ def test_done_roundtrip():
 
 
 def test_tick_and_done_carry_acoustic_modem_frames():
-    t = ls.Tick(8, 2_000_000, 99, 12, (ls.SensorSample(ls.SENSOR_YAW_RATE, 1_990_000, 0.01),),
+    t = ls.Tick(8, 2_000_000, 99, 12, (ls.YawRateSample(1_990_000, yaw_rate_rad_s=0.01),),
                 (ls.ModemRx(1_950_000, b"\xfd\x08frame one"), ls.ModemRx(1_960_000, b"")),
                 ls.ModemStatus(queue_len=2, sent=10, dropped=1))
     assert roundtrip(ls.encode_tick(t)) == t
@@ -56,7 +85,7 @@ def test_malformed_frames_raise_protocol_error(payload):
 def test_framed_socket_reassembles_split_frames():
     a, b = socket.socketpair()
     fb = ls.FramedSocket(b)
-    frame = ls.encode_tick(ls.Tick(1, 2, 3, 4, (ls.SensorSample(1, 2, 3.0, 4.0),)))
+    frame = ls.encode_tick(ls.Tick(1, 2, 3, 4, (ls.PositionSample(2, north_m=3.0, east_m=4.0),)))
     a.sendall(frame[:5])
     a.sendall(frame[5:] + ls.encode_bye())
     assert isinstance(fb.recv(), ls.Tick)

@@ -2,7 +2,8 @@
 
 Reads:   the vehicle's true state row (6,) [X_M, Y_M, PSI_RAD, U_M_S, V_M_S, R_RAD_S]
          (see sitl.dynamics.medusa) at every physics step, with the step time t_us.
-Writes:  ``Reading`` records when each sensor's schedule is due:
+Writes:  ``Reading`` records when each sensor's schedule is due (``lockstep_sample`` gives
+         each as the typed sample the lockstep wire carries):
            POSITION     (north_m, east_m)   GNSS at the surface / USBL fix
            HEADING      (psi_rad,)          AHRS, wrapped to (-pi, pi]
            SURGE_SPEED  (u_m_s,)            speed through water (DVL / speed log)
@@ -52,6 +53,17 @@ class Reading:
     kind: SensorKind
     t_us: int
     values: tuple[float, ...]
+
+
+def lockstep_sample(r: Reading) -> ls.SensorSample:
+    """The reading as the lockstep TICK carries it to the autopilot, each value named."""
+    if r.kind is SensorKind.POSITION:
+        return ls.PositionSample(r.t_us, north_m=r.values[0], east_m=r.values[1])
+    if r.kind is SensorKind.HEADING:
+        return ls.HeadingSample(r.t_us, heading_rad=r.values[0])
+    if r.kind is SensorKind.SURGE_SPEED:
+        return ls.SurgeSpeedSample(r.t_us, surge_speed_m_s=r.values[0])
+    return ls.YawRateSample(r.t_us, yaw_rate_rad_s=r.values[0])
 
 
 @dataclass(frozen=True)
