@@ -6,7 +6,9 @@
 
 Every periodic task and its rate is in `task_table` below (ArduPilot's SCHED_TASK
 table): one screen says what the firmware runs and how often. Rates are parameters.
-Time comes only from the lockstep TICKs of the SITL world.
+Each subsystem of the vehicle (`autopilot.vehicle`) contributes its own rows; the ground
+link adds one row per telemetry stream. Time comes only from the lockstep TICKs of the
+SITL world.
 
 Reads: TICKs (time, sensor readings), CAN frames from the ESCs, the mission file and
 the parameter file. Writes: CAN RawCommand frames, DONE frames, the parameter file.
@@ -22,15 +24,17 @@ from pathlib import Path
 import can
 
 from autopilot.links.acoustic_link import AcousticLink
-from autopilot.links.esc_link import EscLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
 from autopilot.links.lockstep_client import LockstepClient
 from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
-from autopilot.mission.wpl import mission_from_items, read_wpl, waypoint_seqs
+from autopilot.mission.wpl import read_wpl
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
-from autopilot.vehicle import Vehicle
+from autopilot.subsystems.can_bus import CanBusPort
+from autopilot.subsystems.mission_manager import vehicle_mission
+from autopilot.vehicle import Vehicle, belief
+from messages import lockstep as ls
 
 log = logging.getLogger("autopilot")
 
@@ -39,22 +43,29 @@ log = logging.getLogger("autopilot")
 CAN_SYNC_TIMEOUT_S = 10.0
 LOOPBACK = "127.0.0.1"
 SIGNING_KEY_BYTES = 32
+# Bus options by python-can interface: the loopback and virtual buses carry simulated
+# timestamps as sent; SocketCAN stamps frames in the kernel.
+BUS_OPTIONS: dict[str, dict[str, bool]] = {
+    "udp_loopback": {"sim_time": True, "drop_own_in_kernel": True},
+    "virtual": {"preserve_timestamps": True},
+}
 
 
-def task_table(v: Vehicle, p: ParamStore, ground: GroundLink | None) -> list[Task]:
-    """Every periodic task of the firmware, in the order they run within a tick.
+def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
+    """Every periodic task of the firmware, in the order they run within a tick:
 
-    The ground link's telemetry streams follow, one task per MAVLink message at its
-    default rate (autopilot.mavlink.telemetry.DEFAULT_STREAM_RATES_HZ); a ground station
-    changes them with MAV_CMD_SET_MESSAGE_INTERVAL.
+        task                rate parameter      subsystem: what it does
+        control             CTRL_RATE_HZ        guidance: path following, inner loops, allocation
+        etc_check           ETC_CHECK_HZ        coordination: broadcast gamma when the trigger fires
+        esc_command         ESC_CMD_RATE_HZ     esc: RawCommand with the last control output
+        esc_monitor         ESC_MON_RATE_HZ     esc: which ESCs' status is overdue
+        tlm_<message>       its stream rate     ground link: one per telemetry message
+
+    The ground link's streams run at their default rates
+    (autopilot.mavlink.telemetry.DEFAULT_STREAM_RATES_HZ); a ground station changes them
+    with MAV_CMD_SET_MESSAGE_INTERVAL. A test holds this table to the rows built.
     """
-    tasks = [
-        #     name            rate (Hz)                  function
-        Task("control",      p["CTRL_RATE_HZ"],         v.control_task),
-        Task("etc_check",    p["ETC_CHECK_HZ"],         v.etc_check_task),
-        Task("esc_command",  p["ESC_CMD_RATE_HZ"],      v.esc_command_task),
-        Task("esc_monitor",  p["ESC_MON_RATE_HZ"],      v.esc_monitor_task),
-    ]
+    tasks = v.tasks()
     if ground is not None:
         tasks += ground.stream_tasks()
     return tasks
@@ -132,13 +143,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
         return 2
 
-    # The loopback bus carries simulated timestamps; SocketCAN stamps frames in the kernel.
-    bus_options = {"sim_time": True, "drop_own_in_kernel": True} if args.can_interface == "udp_loopback" else {}
-    bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **bus_options)
-    esc = EscLink(bus, params.get_int("CAN_NODE_ID"))
-    acoustic = AcousticLink(args.vehicle_id)
+    bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **BUS_OPTIONS.get(args.can_interface, {}))
+    can_port = CanBusPort(bus, CAN_SYNC_TIMEOUT_S)
     coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
-    vehicle = Vehicle(params, esc, acoustic, coop_log)
+    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log)
     ground = None
     try:
         if not args.no_mavlink:
@@ -147,10 +155,9 @@ def main(argv: list[str] | None = None) -> int:
                                        signing_key=signing_key, tlog_path=args.tlog)
             ground = GroundLink(vehicle, params, endpoint, origin)
         if mission_items is not None:
+            vehicle.load_mission(vehicle_mission(mission_items, origin, params["MIS_SPEED_M_S"]))
             if ground is not None:
-                ground.mission.load(mission_items)
-            m = mission_from_items(mission_items, origin, params["MIS_SPEED_M_S"])
-            vehicle.load_mission(m, waypoint_seqs(mission_items))
+                ground.serve_boot_mission(mission_items)
             if params.get_int("MIS_AUTOSTART"):
                 vehicle.arm()
                 vehicle.start_mission()
@@ -158,27 +165,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
         bus.shutdown()
         return 2
-    scheduler = Scheduler(task_table(vehicle, params, ground))
+    scheduler = Scheduler(task_table(vehicle, ground))
     tick_period_us = round(US_PER_S / params["SCHED_LOOP_HZ"])
 
     host, _, port = args.lockstep.rpartition(":")
     client = LockstepClient(host, int(port))
-    client.hello(args.vehicle_id, esc.sender_id, tick_period_us)
+    client.hello(args.vehicle_id, can_port.sender_id, tick_period_us)
     try:
         while (tick := client.next_tick()) is not None:
-            esc.sync(tick.world_can_sender_id, tick.world_can_tx_count, CAN_SYNC_TIMEOUT_S)
-            for reading in tick.readings:
-                vehicle.ingest_reading(reading)
-            acoustic.modem_status = tick.modem_status
-            for rx in tick.modem_rx:
-                vehicle.ingest_acoustic(rx)
+            vehicle.on_tick(tick)
             if ground is not None:
                 ground.service(tick.t_us)
             scheduler.run(tick.t_us)
             if ground is not None:
                 ground.report()
-            client.done(tick.seq, esc.tx_count, vehicle.belief(), acoustic.take_outbox())
-    except (ConnectionError, TimeoutError) as exc:
+            client.done(tick.seq, can_port.tx_count, belief(vehicle.status()), vehicle.coordination.take_modem_frames())
+    except (ConnectionError, TimeoutError, ls.ProtocolError) as exc:
         log.warning("vehicle %d: lockstep ended: %s", args.vehicle_id, exc)
     except KeyboardInterrupt:
         pass

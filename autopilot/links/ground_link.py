@@ -1,28 +1,33 @@
 """The vehicle's ground link: MAVLink 2 to ground stations, tying the protocol servers to the vehicle.
 
 Each lockstep tick `service` drains the UDP endpoint, hands every message to the server of
-its protocol (mission, parameter, command), sends the replies and whatever the servers' own
-timers say is due, loads an accepted mission into the vehicle, and reports mission progress
-(MISSION_ITEM_REACHED, MISSION_CURRENT) and vehicle events (STATUSTEXT). Telemetry streams
-are tasks of the autopilot's scheduler table (`stream_tasks`), one per message, so their
-rates live in that one table; MAV_CMD_SET_MESSAGE_INTERVAL changes a task's rate.
+its protocol (mission, parameter, command, and any further `MavlinkService` such as a file
+server), sends the replies and whatever the servers' own timers say is due, loads an
+accepted mission into the vehicle, and reports mission progress (MISSION_ITEM_REACHED,
+MISSION_CURRENT) and vehicle events (STATUSTEXT) from the vehicle's outbox. Telemetry
+streams are tasks of the autopilot's scheduler table (`stream_tasks`), one per message, so
+their rates live in that one table; MAV_CMD_SET_MESSAGE_INTERVAL changes a task's rate.
+
+The vehicle is seen only through `autopilot.vehicle.VehicleInterface`: its frozen status
+snapshot, its commands and its outbox. Telemetry is built from one snapshot per tick.
 
 This class is also the `CommandTarget` of the command server: it turns each command into a
-vehicle action and answers with the MAV_RESULT a ground station expects (DENIED when the
-vehicle cannot do it now, UNSUPPORTED for what it cannot do at all).
+vehicle command and answers with the MAV_RESULT a ground station expects: DENIED, with a
+WARNING STATUSTEXT giving the vehicle's reason, when the vehicle cannot do it now;
+UNSUPPORTED for what it cannot do at all.
 
-Reads: MAVLink frames from the endpoint, the vehicle's state. Writes: MAVLink frames (via the
+Reads: MAVLink frames from the endpoint, the vehicle's status. Writes: MAVLink frames (via the
 endpoint, which also keeps the .tlog), vehicle commands, the mission and the parameters.
-Parameters: the autopilot's SCHED_LOOP_HZ caps stream rates; the origin is the vehicle's
-geodetic origin.
+Parameters: the autopilot's SCHED_LOOP_HZ caps stream rates; MIS_SPEED_M_S (a mission's
+default cruise speed); the origin is the vehicle's geodetic origin.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 from autopilot.mavlink import telemetry
 from autopilot.mavlink.command_server import CommandServer
@@ -30,12 +35,13 @@ from autopilot.mavlink.endpoint import MavlinkEndpoint
 from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.param_server import PARAM_PROTOCOL_CAPABILITIES, ParamServer
 from autopilot.mission.geo import GeodeticOrigin
-from autopilot.mission.path import build_path
-from autopilot.mission.wpl import MissionItem, mission_from_items, waypoint_seqs
+from autopilot.mission.wpl import MissionItem
 from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
 from autopilot.coop.session import CoopCommand
-from autopilot.vehicle import Vehicle
+from autopilot.subsystems.base import CommandResult, ItemReached, StatusText
+from autopilot.subsystems.mission_manager import FIRST_ITEM, vehicle_mission
+from autopilot.vehicle import VehicleInterface, VehicleStatus
 from messages import lockstep as ls
 from messages.dialect import load
 
@@ -46,17 +52,29 @@ MS_PER_S = 1000
 #: MESSAGE_INTERVAL / SET_MESSAGE_INTERVAL special values (common.xml)
 INTERVAL_DISABLED_US = -1
 INTERVAL_DEFAULT_US = 0
-#: MAV_CMD_MISSION_START: param1 = param2 = 0 means the whole mission
-WHOLE_MISSION = 0
+#: MAV_CMD_MEDUSA_COOP_START param1 0: start now
+START_NOW_S = 0.0
+
+
+class MavlinkService(Protocol):
+    """One more protocol server on the ground link (a file server, say): takes the messages
+    of its protocol and returns replies, does no IO and takes the simulated time."""
+
+    def accepts(self, msg_type: str) -> bool: ...
+    def handle(self, msg: Any, now_s: float) -> list[Any]: ...
+    def poll(self, now_s: float) -> list[Any]:
+        """Re-sends and time-outs due at ``now_s``."""
+        ...
 
 
 class GroundLink:
-    def __init__(self, vehicle: Vehicle, params: ParamStore, endpoint: MavlinkEndpoint,
-                 origin: GeodeticOrigin) -> None:
+    def __init__(self, vehicle: VehicleInterface, params: ParamStore, endpoint: MavlinkEndpoint,
+                 origin: GeodeticOrigin, services: Sequence[MavlinkService] = ()) -> None:
         self.vehicle = vehicle
         self.params = params
         self.endpoint = endpoint
         self.origin = origin
+        self.services = tuple(services)
         sysid = endpoint.system_id
         compid = endpoint.component_id
         self.mission = MissionServer(sysid, compid, origin, self._validate_mission)
@@ -118,10 +136,15 @@ class GroundLink:
             elif kind in ("COMMAND_LONG", "COMMAND_INT"):
                 replies = self.commands.handle(msg, now_s)
             else:
-                continue  # a GCS's HEARTBEAT and the like need no answer
+                service = next((s for s in self.services if s.accepts(kind)), None)
+                if service is None:
+                    continue  # a GCS's HEARTBEAT and the like need no answer
+                replies = service.handle(msg, now_s)
             self._send_all(replies)
         self._send_all(self.mission.poll(now_s))
         self._send_all(self.param_server.poll(now_s))
+        for service in self.services:
+            self._send_all(service.poll(now_s))
         if self.mission.generation != self._mission_generation:
             self._mission_generation = self.mission.generation
             self._apply_mission(self.mission.items)
@@ -130,14 +153,15 @@ class GroundLink:
     def report(self) -> None:
         """Mission progress and vehicle events since the last call, then requested messages."""
         self._snapshot = None  # after the tick's tasks: requested messages see their result
-        v = self.vehicle
-        self.mission.mission_state = self._mission_state()
-        for seq in v.reached_seqs:
-            self._send_all(self.mission.reached(seq))
-        v.reached_seqs.clear()
-        for severity, text in v.events:
-            self.statustext(severity, text)
-        v.events.clear()
+        self.mission.mission_state = self._mission_state(self.vehicle.status())
+        events = self.vehicle.drain_outbox()
+        # Progress first, then texts: a ground station shows the item reached before the words.
+        for event in events:
+            if isinstance(event, ItemReached):
+                self._send_all(self.mission.reached(event.seq))
+        for event in events:
+            if isinstance(event, StatusText):
+                self.statustext(event.severity, event.text)
         requested, self._requested = self._requested, []
         for msg_id in requested:
             self._send_built(msg_id)
@@ -158,18 +182,17 @@ class GroundLink:
         return self._snapshot
 
     def _build_snapshot(self) -> telemetry.VehicleSnapshot:
-        v = self.vehicle
-        e = v.estimate
-        esc = list(v.esc.esc.values())
-        armed = v.armed
-        active = v.mission_state == ls.MISSION_ACTIVE and not v.paused
-        escs_lost = bool(v.esc_lost)
+        status = self.vehicle.status()
+        e = status.navigation.estimate
+        armed = status.mission.armed
+        active = status.mission.state == ls.MISSION_ACTIVE and not status.mission.paused
+        escs_lost = bool(status.escs.lost)
         return telemetry.VehicleSnapshot(
             time_boot_ms=self.t_us // (US_PER_S // MS_PER_S),
             armed=armed,
             system_status=telemetry.derive_system_status(armed, active, critical=armed and escs_lost),
             mission_active=active,
-            coop_active=active and v.coop is not None,
+            coop_active=active and status.coordination.cooperative,
             nav_valid=bool(e is not None and e.valid),
             north_m=e.north_m if e else 0.0,
             east_m=e.east_m if e else 0.0,
@@ -180,39 +203,38 @@ class GroundLink:
             ground_speed_m_s=e.ground_speed_m_s if e else 0.0,
             mission_seq=self.mission.current_seq,
             mission_count=len(self.mission.items),
-            mission_state=self._mission_state(),
-            battery_voltage_V=esc[0].voltage_V if esc else None,
-            battery_current_A=sum(s.current_A for s in esc) if esc else None,
+            mission_state=self._mission_state(status),
+            battery_voltage_V=status.escs.battery_voltage_V,
+            battery_current_A=status.escs.battery_current_A,
             escs_healthy=not escs_lost,
             comm_errors=self.endpoint.counters.rx_malformed,
         )
 
-    def _mission_state(self) -> int:
-        v = self.vehicle
+    def _mission_state(self, status: VehicleStatus) -> int:
+        m = status.mission
         if not self.mission.items:
             return mav.MISSION_STATE_NO_MISSION
-        if v.mission_state == ls.MISSION_COMPLETE:
+        if m.state == ls.MISSION_COMPLETE:
             return mav.MISSION_STATE_COMPLETE
-        if v.mission_state == ls.MISSION_ACTIVE:
-            return mav.MISSION_STATE_PAUSED if v.paused else mav.MISSION_STATE_ACTIVE
+        if m.state == ls.MISSION_ACTIVE:
+            return mav.MISSION_STATE_PAUSED if m.paused else mav.MISSION_STATE_ACTIVE
         return mav.MISSION_STATE_NOT_STARTED
 
     def _mission_current(self) -> Any:
-        self.mission.mission_state = self._mission_state()
+        self.mission.mission_state = self._mission_state(self.vehicle.status())
         return self.mission.current_message()
 
     def _coord_state(self) -> Any:
         """gamma = s / L now (the value a coordination broadcast would carry)."""
-        v = self.vehicle
-        gamma = v.s_m / v.path.length_m if v.path is not None else 0.0
+        m = self.vehicle.status().mission
+        gamma = m.s_m / m.path_length_m if m.loaded else 0.0
         return mav.MAVLink_medusa_coord_state_message(self.t_us // (US_PER_S // MS_PER_S), gamma)
 
     def _modem_status(self) -> Any:
-        link = self.vehicle.acoustic
-        st = link.modem_status
+        c = self.vehicle.status().coordination
         return mav.MAVLink_medusa_modem_status_message(
-            self.t_us // (US_PER_S // MS_PER_S), st.sent, st.dropped, link.rx_frames,
-            sum(link.rx_rejected.values()), st.queue_len)
+            self.t_us // (US_PER_S // MS_PER_S), c.modem.sent, c.modem.dropped, c.rx_frames,
+            c.rx_rejected, c.modem.queue_len)
 
     def _system_time(self) -> Any:
         # No wall clock on the vehicle: time_unix_usec 0 means "unknown" (common.xml).
@@ -235,11 +257,16 @@ class GroundLink:
             self.endpoint.send(m, self.t_us)
 
     # -------------------------------------------------------------- mission
+    def serve_boot_mission(self, items: list[MissionItem]) -> None:
+        """The mission the vehicle was given at boot, served to ground stations as if uploaded
+        (the vehicle already has it; ValueError if it could not be flown)."""
+        self.mission.load(items)
+        self._mission_generation = self.mission.generation
+
     def _validate_mission(self, items: list[MissionItem]) -> str | None:
-        """The vehicle accepts a mission only if it can build the path it describes."""
+        """The vehicle accepts a mission only if it can fly it."""
         try:
-            m = mission_from_items(items, self.origin, self.params["MIS_SPEED_M_S"])
-            build_path(m.waypoints_ne_m, m.turn_radii_m)
+            vehicle_mission(items, self.origin, self.params["MIS_SPEED_M_S"])
         except ValueError as exc:
             return str(exc)
         return None
@@ -248,61 +275,48 @@ class GroundLink:
         if not items:
             self.vehicle.clear_mission()
             return
-        m = mission_from_items(items, self.origin, self.params["MIS_SPEED_M_S"])
-        self.vehicle.load_mission(m, waypoint_seqs(items))
+        self.vehicle.load_mission(vehicle_mission(items, self.origin, self.params["MIS_SPEED_M_S"]))
 
     def _param_changed(self, name: str, value: float) -> None:
-        self.vehicle.on_param_changed(name)
+        self.vehicle.parameter_changed(name)
+
+    def _answer(self, what: str, result: CommandResult) -> int:
+        """MAV_RESULT for a vehicle command's result; a refusal is also told in a STATUSTEXT."""
+        if result.accepted:
+            return mav.MAV_RESULT_ACCEPTED
+        self.statustext(mav.MAV_SEVERITY_WARNING, f"{what} denied: {result.refusal}")
+        return mav.MAV_RESULT_DENIED
 
     # ------------------------------------------------- CommandTarget methods
     def arm(self, force: bool) -> int:
-        self.vehicle.arm()
-        return mav.MAV_RESULT_ACCEPTED
+        return self._answer("arming", self.vehicle.arm())
 
     def disarm(self, force: bool) -> int:
-        self.vehicle.disarm()
-        return mav.MAV_RESULT_ACCEPTED
+        return self._answer("disarming", self.vehicle.disarm())
 
     def start_mission(self, first: int, last: int) -> int:
-        if self.vehicle.path is None or not self.vehicle.armed:
-            self.statustext(mav.MAV_SEVERITY_WARNING,
-                            "mission start denied: " + ("no mission" if self.vehicle.path is None else "not armed"))
-            return mav.MAV_RESULT_DENIED
-        if last not in (WHOLE_MISSION, len(self.mission.items) - 1) or not 0 <= first < len(self.mission.items):
-            return mav.MAV_RESULT_DENIED  # partial missions are not supported
-        self.vehicle.start_mission(first)
-        self.mission.set_current(max(first, 1))
-        return mav.MAV_RESULT_ACCEPTED
+        result = self._answer("mission start", self.vehicle.start_mission(first, last))
+        if result == mav.MAV_RESULT_ACCEPTED:
+            self.mission.set_current(max(first, FIRST_ITEM))
+        return result
 
     def pause(self) -> int:
-        return self._try(self.vehicle.pause)
+        return self._answer("pause", self.vehicle.pause())
 
     def resume(self) -> int:
-        return self._try(self.vehicle.resume)
+        return self._answer("resume", self.vehicle.resume())
 
     def set_mission_current(self, seq: int) -> int:
         return mav.MAV_RESULT_ACCEPTED if self.mission.set_current(seq) else mav.MAV_RESULT_DENIED
 
     def coop_start(self, start_time_s: float, formation_speed_per_s: float, comms_mode: int,
                    periodic_rate_hz: float) -> int:
-        v = self.vehicle
-        if v.path is None or not v.armed:
-            self.statustext(mav.MAV_SEVERITY_WARNING,
-                            "cooperative start denied: " + ("no mission" if v.path is None else "not armed"))
-            return mav.MAV_RESULT_DENIED
-        now_s = self.t_us / US_PER_S
-        start_s = now_s if start_time_s == 0.0 else start_time_s
-        if start_s < now_s:
-            self.statustext(mav.MAV_SEVERITY_WARNING,
-                            f"cooperative start denied: start time {start_s:.2f} s is in the past (now {now_s:.2f} s)")
-            return mav.MAV_RESULT_DENIED
-        try:
-            v.start_cooperative(CoopCommand(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz))
-        except ValueError as exc:
-            self.statustext(mav.MAV_SEVERITY_WARNING, f"cooperative start denied: {exc}")
-            return mav.MAV_RESULT_DENIED
-        self.mission.set_current(1)
-        return mav.MAV_RESULT_ACCEPTED
+        start_s = self.t_us / US_PER_S if start_time_s == START_NOW_S else start_time_s
+        command = CoopCommand(start_s, formation_speed_per_s, comms_mode, periodic_rate_hz)
+        result = self._answer("cooperative start", self.vehicle.start_cooperative(command))
+        if result == mav.MAV_RESULT_ACCEPTED:
+            self.mission.set_current(FIRST_ITEM)
+        return result
 
     def set_message_interval(self, msg_id: int, interval_us: int) -> int:
         if msg_id not in self.streams:
@@ -332,12 +346,4 @@ class GroundLink:
         if msg_id not in self._builders:
             return mav.MAV_RESULT_UNSUPPORTED
         self._requested.append(msg_id)
-        return mav.MAV_RESULT_ACCEPTED
-
-    @staticmethod
-    def _try(action: Callable[[], None]) -> int:
-        try:
-            action()
-        except RuntimeError:
-            return mav.MAV_RESULT_DENIED
         return mav.MAV_RESULT_ACCEPTED

@@ -1,7 +1,8 @@
 """Telemetry message builders: pure functions from a VehicleSnapshot to MAVLink messages.
 
-Reads:  a frozen VehicleSnapshot (the vehicle fills it from its navigation estimate, mission
-        state and ESC status) and, for GLOBAL_POSITION_INT, the mission's GeodeticOrigin.
+Reads:  a frozen VehicleSnapshot (the ground link builds it from the vehicle's status snapshot:
+        navigation estimate, mission state, ESC status) and, for GLOBAL_POSITION_INT, the
+        mission's GeodeticOrigin.
 Writes: MAVLink message objects of the project dialect (nothing is sent here).
 Parameters: DEFAULT_STREAM_RATES_HZ (message name -> rate), the custom_mode values below,
         REQUIRED_CAPABILITIES, STATUSTEXT_DEFAULT_ID, MAX_STATUSTEXT_CHUNKS.

@@ -1,0 +1,84 @@
+"""The vehicle's CAN bus: one driver that every CAN node of the autopilot listens through.
+
+Each tick it takes in the frames the world has sent (in SITL: exactly up to the count the
+TICK announces, which makes a run deterministic; on any other bus: whatever is queued)
+and hands every frame to each attached node, in the order they were attached. The ESC
+link is one node; a pan-axis actuator link would be another, on the same bus, without
+either knowing of the other.
+
+Reads: frames from the bus. Writes: nothing (nodes send on the bus themselves).
+Parameters: the lockstep sync timeout (wall seconds to wait for the world's frames).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import can
+
+from autopilot.scheduler import Task
+from messages import lockstep as ls
+
+#: recv timeout that only drains what is already queued
+DRAIN_NOW_S = 0.0
+
+
+class CanNode(Protocol):
+    """A node of the autopilot on this bus: it sees every frame, and counts what it sends."""
+
+    frames_sent: int
+
+    def ingest(self, frame: can.Message) -> None: ...
+
+
+@runtime_checkable
+class LockstepBus(Protocol):
+    """A bus that numbers each sender's frames (sitl.vcan's udp_loopback), so a receiver can
+    wait until it holds every frame a peer says it has sent."""
+
+    sender_id: int
+    tx_count: int
+
+    def recv_until(self, sender_id: int, count: int, timeout_s: float) -> list[can.Message]: ...
+
+
+class CanBusPort:
+    def __init__(self, bus: can.BusABC, sync_timeout_s: float) -> None:
+        self.bus = bus
+        self.sync_timeout_s = sync_timeout_s
+        self._lockstep: LockstepBus | None = bus if isinstance(bus, LockstepBus) else None
+        self._nodes: list[CanNode] = []
+
+    def attach(self, node: CanNode) -> None:
+        self._nodes.append(node)
+
+    @property
+    def sender_id(self) -> int:
+        """Our id as a lockstep sender (0 on a bus without one)."""
+        return self._lockstep.sender_id if self._lockstep is not None else 0
+
+    @property
+    def tx_count(self) -> int:
+        """Frames this autopilot has put on the bus, as the world counts them."""
+        if self._lockstep is not None:
+            return self._lockstep.tx_count
+        return sum(node.frames_sent for node in self._nodes)
+
+    # ------------------------------------------------------------ Subsystem
+    def tasks(self) -> list[Task]:
+        return []
+
+    def on_tick(self, tick: ls.Tick) -> None:
+        """Every frame the world has sent up to the tick's count, to every node."""
+        if self._lockstep is not None:
+            frames = self._lockstep.recv_until(tick.world_can_sender_id, tick.world_can_tx_count, self.sync_timeout_s)
+        else:
+            frames = []
+            while (frame := self.bus.recv(DRAIN_NOW_S)) is not None:
+                frames.append(frame)
+        for frame in frames:
+            for node in self._nodes:
+                node.ingest(frame)
+
+    def on_param_changed(self, name: str) -> None:
+        pass
