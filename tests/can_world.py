@@ -13,7 +13,7 @@ from __future__ import annotations
 import can
 
 from autopilot.subsystems.can_bus import LockstepBus
-from messages import dronecan_codec as codec
+from messages import dronecan as codec
 from messages import lockstep as ls
 from sitl.devices.esc import EscNode, EscParams
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams

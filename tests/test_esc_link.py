@@ -14,7 +14,7 @@ from autopilot.links.esc_link import EscLink
 from autopilot.params import ParamStore
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.esc import ESC_COUNT, EscOutput
-from messages import dronecan_codec as codec
+from messages import dronecan as codec
 from sitl.devices.esc import EscParams
 
 from .can_world import BACKENDS, DELIVERY_GUARD_S, US_PER_S, CanWorld, bus_pair
