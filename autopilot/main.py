@@ -27,14 +27,14 @@ from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
 from autopilot.links.lockstep_client import LockstepClient
-from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
-from autopilot.mission.wpl import read_wpl
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.mission_manager import vehicle_mission
 from autopilot.vehicle import Vehicle, belief
 from messages import lockstep as ls
+from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
+from messages.wpl import read_wpl
 
 log = logging.getLogger("autopilot")
 

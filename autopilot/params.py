@@ -15,7 +15,9 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Iterator
+
+from messages.param_file import format_param_file, read_param_file
 
 PARAM_NAME_MAX_CHARS = 16
 
@@ -173,27 +175,6 @@ class ParamStore:
                 raise ParamError(f"{name}: {v:g} is not an integer")
             v = float(round(v))
         return v
-
-
-def read_param_file(path: Path) -> list[tuple[str, float]]:
-    """Parse a MAVProxy/QGC-style `.param` file: "NAME VALUE" or "NAME,VALUE" lines, '#' comments."""
-    out: list[tuple[str, float]] = []
-    for lineno, raw in enumerate(path.read_text().splitlines(), 1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        fields = line.replace(",", " ").split()
-        if len(fields) < 2:
-            raise ValueError(f"{path}:{lineno}: expected 'NAME VALUE', got {raw!r}")
-        try:
-            out.append((fields[0], float(fields[1])))
-        except ValueError:
-            raise ValueError(f"{path}:{lineno}: {fields[1]!r} is not a number") from None
-    return out
-
-
-def format_param_file(values: Iterable[tuple[str, float]]) -> str:
-    return "".join(f"{name:<16} {value:.9g}\n" for name, value in values)
 
 
 def markdown_table() -> str:

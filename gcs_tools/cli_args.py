@@ -1,39 +1,31 @@
 """The ground tool's command-line vocabulary: argument types, the signing key, exit codes.
 
 Reads:  the option strings; a signing-key file when --signing-key names one.
-Writes: nothing.  Bad input raises argparse.ArgumentTypeError (argparse prints it) or
-        UsageError (the CLI prints it and exits EXIT_BAD_INPUT).
-Parameters: none; the constants below fix the formats (vehicle ids 1..255, 64 hex digits
-        or 32 raw bytes for a signing key, the MEDUSA_COMMS_MODE names).
+Writes: nothing.  Bad input raises argparse.ArgumentTypeError (argparse prints it and exits
+        EXIT_BAD_INPUT) or UsageError (the CLI prints it and exits EXIT_BAD_INPUT).
+Parameters: none.  The formats are the stack's own, parsed where the vehicle parses them:
+        system ids (messages.dialect), ports (messages.ports), the signing key
+        (messages.signing_key: 64 hex digits, or a file of them or of the 32 raw bytes), the
+        communication modes (messages.comms_modes) and the origin (messages.geodesy).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
-import re
-from pathlib import Path
 
-from autopilot.mission.geo import GeodeticOrigin
-from gcs_tools.client.core import PORT_MAX, SYSTEM_ID_MAX, SYSTEM_ID_MIN
-from messages import dialect
-
-mav = dialect.load()
+from messages.comms_modes import CommsSetting, parse_comms
+from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN
+from messages.geodesy import GeodeticOrigin
+from messages.ports import PORT_MAX
+from messages.signing_key import SigningKeyError, parse_signing_key
 
 PROG = "python -m gcs_tools.mission"
-SIGNING_KEY_BYTES = 32
 EXIT_OK, EXIT_FAILURE, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_INTERRUPTED = 130
 # Options whose value may start with '-' (a negative offset or latitude), which argparse
 # would otherwise take for an option.
 NEGATIVE_VALUE_OPTIONS = ("--offsets", "--origin")
-
-COMMS_MODES = {
-    "state": mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED,
-    "time": mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED,
-    "continuous": mav.MEDUSA_COMMS_MODE_CONTINUOUS,
-    "periodic": mav.MEDUSA_COMMS_MODE_PERIODIC,
-}
 
 
 class UsageError(Exception):
@@ -47,9 +39,10 @@ def vehicle_id(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"unknown vehicle {text!r}: ids are integers {SYSTEM_ID_MIN}..{SYSTEM_ID_MAX}") from None
-    if not SYSTEM_ID_MIN <= value <= SYSTEM_ID_MAX:
-        raise argparse.ArgumentTypeError(f"unknown vehicle {value}: ids are {SYSTEM_ID_MIN}..{SYSTEM_ID_MAX}")
+        raise argparse.ArgumentTypeError(
+            f"unknown vehicle {text!r}: ids are integers {SOURCE_SYSTEM_MIN}..{MAVLINK_ID_MAX}") from None
+    if not SOURCE_SYSTEM_MIN <= value <= MAVLINK_ID_MAX:
+        raise argparse.ArgumentTypeError(f"unknown vehicle {value}: ids are {SOURCE_SYSTEM_MIN}..{MAVLINK_ID_MAX}")
     return value
 
 
@@ -100,18 +93,12 @@ def origin(text: str) -> GeodeticOrigin:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def comms(text: str) -> tuple[int, float]:
-    """'state' | 'time' | 'continuous' | 'periodic:HZ' -> (MEDUSA_COMMS_MODE, rate Hz)."""
-    name, _, rate = text.partition(":")
-    if name not in COMMS_MODES:
-        raise argparse.ArgumentTypeError(f"--comms must be state, time, periodic:HZ or continuous, got {text!r}")
-    if name == "periodic":
-        if not rate:
-            raise argparse.ArgumentTypeError("periodic comms need a rate: periodic:HZ")
-        return COMMS_MODES[name], positive(rate)
-    if rate:
-        raise argparse.ArgumentTypeError(f"only periodic takes a rate, got {text!r}")
-    return COMMS_MODES[name], 0.0
+def comms(text: str) -> CommsSetting:
+    """'state' | 'time' | 'continuous' | 'periodic:HZ' -> the mode and its rate (Hz)."""
+    try:
+        return parse_comms(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def source_system(text: str) -> int:
@@ -119,8 +106,8 @@ def source_system(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not SYSTEM_ID_MIN <= value <= SYSTEM_ID_MAX:
-        raise argparse.ArgumentTypeError(f"source system must be {SYSTEM_ID_MIN}..{SYSTEM_ID_MAX}, got {value}")
+    if not SOURCE_SYSTEM_MIN <= value <= MAVLINK_ID_MAX:
+        raise argparse.ArgumentTypeError(f"source system must be {SOURCE_SYSTEM_MIN}..{MAVLINK_ID_MAX}, got {value}")
     return value
 
 
@@ -135,22 +122,11 @@ def port(text: str) -> int:
 
 
 def signing_key(text: str) -> bytes:
-    """A 32-byte MAVLink 2 signing key from 64 hex digits, or a file holding them (or 32 raw bytes)."""
-    hex_key = re.compile(r"[0-9a-fA-F]{%d}" % (2 * SIGNING_KEY_BYTES))
-    if hex_key.fullmatch(text.strip()):
-        return bytes.fromhex(text.strip())
+    """The 32-byte MAVLink 2 signing key: 64 hex digits, or a file holding them or the raw bytes."""
     try:
-        data = Path(text).read_bytes()
-    except OSError as exc:
-        raise UsageError(f"--signing-key {text!r} is neither {2 * SIGNING_KEY_BYTES} hex digits "
-                         f"nor a readable file ({exc.strerror})") from None
-    if len(data) == SIGNING_KEY_BYTES:
-        return data
-    stripped = data.strip()
-    if hex_key.fullmatch(stripped.decode("ascii", "replace")):
-        return bytes.fromhex(stripped.decode("ascii"))
-    raise UsageError(f"signing key file {text!r} must hold {2 * SIGNING_KEY_BYTES} hex digits "
-                     f"or {SIGNING_KEY_BYTES} raw bytes")
+        return parse_signing_key(text)
+    except SigningKeyError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def join_negative_values(argv: list[str]) -> list[str]:

@@ -20,7 +20,8 @@ Reads:  QGC WPL 110 mission files, MAVProxy ``.param`` files, the vehicles' MAVL
 Writes: mission files (plan, download --out), ``.param`` files (param save), results and
         tables on stdout, errors on stderr.  Exit 0 on success, 1 when a vehicle does not
         answer, refuses or holds something else than was sent, 2 on bad input.
-Parameters: the command-line options; defaults are the DEFAULT_* constants below.
+Parameters: the command-line options; defaults are the DEFAULT_* constants below and the
+        stack's own (ports in messages.ports, origin in messages.geodesy).
 
 The protocols are gcs_tools.client (mission, param, command); the status view is
 gcs_tools.status and the option types gcs_tools.cli_args.  This is a ground tool:
@@ -38,23 +39,20 @@ import sys
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
-from autopilot.mission.geo import DEFAULT_ORIGIN
-from autopilot.mission.wpl import MissionItem, format_wpl, read_wpl, write_wpl
-from autopilot.params import format_param_file, read_param_file
 from gcs_tools import cli_args as arg
-from gcs_tools.cli_args import (
-    EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError, signing_key,
-)
+from gcs_tools.cli_args import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError
 from gcs_tools.client.command import coop_start_results, fleet_start_time_s, send_command
-from gcs_tools.client.core import (
-    DEFAULT_HOST, DEFAULT_PORT_BASE, DEFAULT_SOURCE_SYSTEM, DEFAULT_TIMEOUT_S, GcsError,
-    enum_name, vehicle_connection,
-)
+from gcs_tools.client.core import DEFAULT_SOURCE_SYSTEM, DEFAULT_TIMEOUT_S, GcsError, enum_name, vehicle_connection
 from gcs_tools.client.mission import clear_mission, download_mission, upload_mission, verify_mission
 from gcs_tools.client.param import ParamValue, fetch_params, get_param, param_equal, set_param, values_of
 from gcs_tools.status import DEFAULT_LISTEN, run_status
 from gcs_tools.survey import write_formation_missions
 from messages import dialect
+from messages.comms_modes import COMMS_SYNTAX
+from messages.geodesy import DEFAULT_ORIGIN
+from messages.param_file import format_param_file, read_param_file
+from messages.ports import LOOPBACK_HOST, MAVLINK_PORT_BASE
+from messages.wpl import MissionItem, format_wpl, read_wpl, write_wpl
 
 mav = dialect.load()
 
@@ -73,12 +71,13 @@ DEFAULT_SPEED_M_S = 0.5
 
 def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--host", default=DEFAULT_HOST, help="vehicles' address (default %(default)s)")
-    common.add_argument("--port-base", type=arg.port, default=DEFAULT_PORT_BASE,
+    common.add_argument("--host", default=LOOPBACK_HOST, help="vehicles' address (default %(default)s)")
+    common.add_argument("--port-base", type=arg.port, default=MAVLINK_PORT_BASE,
                         help="vehicle i answers on UDP port-base + i (default %(default)s)")
     common.add_argument("--timeout", type=arg.positive, default=DEFAULT_TIMEOUT_S,
                         help="budget of one protocol step, s (default %(default)s)")
-    common.add_argument("--signing-key", help="MAVLink 2 signing key: 64 hex digits or a file")
+    common.add_argument("--signing-key", type=arg.signing_key, metavar="HEX|FILE",
+                        help="MAVLink 2 signing key: 64 hex digits, or a file of them or of the 32 raw bytes")
     common.add_argument("--source-system", type=arg.source_system, default=DEFAULT_SOURCE_SYSTEM,
                         help="our MAVLink system id (default %(default)s)")
     one = argparse.ArgumentParser(add_help=False, parents=[common])
@@ -124,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--formation-speed", type=arg.non_negative, default=0.0,
                    help="formation speed u_L, 1/s (0: the vehicles derive it)")
     p.add_argument("--comms", type=arg.comms, default="state",
-                   help="state | time | periodic:HZ | continuous (default state)")
+                   help=f"{COMMS_SYNTAX} (default %(default)s)")
     p.set_defaults(func=_cmd_start)
 
     simple = {
@@ -175,9 +174,8 @@ def _vehicle_link(args: argparse.Namespace, system_id: int) -> Iterator[Any]:
         host = socket.gethostbyname(args.host)
     except OSError:
         raise UsageError(f"cannot resolve host {args.host!r}") from None
-    key = signing_key(args.signing_key) if args.signing_key else None
     try:
-        conn = vehicle_connection(system_id, host, args.port_base, args.source_system, key)
+        conn = vehicle_connection(system_id, host, args.port_base, args.source_system, args.signing_key)
     except GcsError as exc:
         raise UsageError(str(exc)) from None
     try:
@@ -274,7 +272,8 @@ def _cmd_simple(args: argparse.Namespace) -> int:
 
 
 def _cmd_start(args: argparse.Namespace) -> int:
-    mode, rate_hz = args.comms  # argparse ran comms on the default too
+    comms = args.comms  # argparse ran arg.comms on the default too
+    mode, rate_hz = comms.mode_id, comms.rate_hz
     with contextlib.ExitStack() as stack:
         conns = {vid: stack.enter_context(_vehicle_link(args, vid)) for vid in args.vehicles}
         if args.at is not None:

@@ -21,14 +21,15 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Optional, Sequence
 
-from gcs_tools.cli_args import EXIT_FAILURE, EXIT_OK, PROG, UsageError, signing_key
-from gcs_tools.client.core import PORT_MAX, SOURCE_COMPONENT, enum_name
-from gcs_tools.client.mission import DEG_E7_PER_DEG
+from gcs_tools.cli_args import EXIT_FAILURE, EXIT_OK, PROG, UsageError
+from gcs_tools.client.core import SOURCE_COMPONENT, enum_name
 from messages import dialect
+from messages.ports import GCS_PORT, LOOPBACK_HOST, PORT_MAX
+from messages.units import DEG_E7_PER_DEG
 
 mav = dialect.load()
 
-DEFAULT_LISTEN = "127.0.0.1:14550"
+DEFAULT_LISTEN = f"{LOOPBACK_HOST}:{GCS_PORT}"
 STATUS_REDRAW_S = 1.0
 #: status --once: after every vehicle is heard, how long to wait for all of STATUS_TELEMETRY
 #: from each before printing anyway (vehicles stream each kind at 1 Hz or faster), s.
@@ -152,7 +153,7 @@ def run_status(args: argparse.Namespace) -> int:
     host, _, port = listen.rpartition(":")
     if not host or not port.isdigit() or int(port) > PORT_MAX:
         raise UsageError(f"--listen must be HOST:PORT, got {args.listen!r}")
-    key = signing_key(args.signing_key) if args.signing_key else None
+    key = args.signing_key  # bytes: the common options' type parsed it
     try:
         conn = dialect.connection(f"udpin:{listen}", source_system=args.source_system,
                                   source_component=SOURCE_COMPONENT)

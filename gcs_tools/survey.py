@@ -3,8 +3,9 @@
 Reads: the survey geometry (number of legs, leg length, lane spacing, turn radius, start,
 heading, side of the first turn) and each vehicle's lateral offset in the formation.
 Writes: waypoint and turn-radius lists that :func:`autopilot.mission.path.build_path` turns
-into the vehicle's path, and (:func:`write_formation_missions`) one QGC WPL 110 file per
-vehicle, ``vehicle_<i>.waypoints`` with i from 1.
+into the vehicle's path, their mission items (:func:`mission_items`) and
+(:func:`write_formation_missions`) one QGC WPL 110 file per vehicle,
+``vehicle_<i>.waypoints`` with i from 1.
 
 Geometry.  The reference path starts at ``start_ne_m`` heading ``heading_rad``; its legs are
 straight, ``leg_length_m`` long, alternate direction, and lie ``lane_spacing_m`` apart
@@ -20,6 +21,11 @@ inside) and R + offset on left turns; an offset that reaches R on the inside of 
 raises ValueError.  Because the corners are 90 degrees, every vehicle's legs keep the length
 ``leg_length_m`` and start and end abreast of the reference legs.
 
+Mission items.  Item 0 is home (the first waypoint, current=1, at the origin's altitude), item
+1 a MAV_CMD_DO_CHANGE_SPEED to the cruise speed (ground speed; throttle unchanged), then one
+MAV_CMD_NAV_WAYPOINT per waypoint whose pass radius (param3) is the turn radius there: what
+autopilot.mission.waypoints reads back into the same waypoints, radii and speed.
+
 Parameters: only the function arguments.  Pure apart from the files write_formation_missions
 writes.
 """
@@ -28,10 +34,13 @@ from __future__ import annotations
 
 import math
 import pathlib
-from typing import Sequence
+from collections.abc import Sequence
 
-from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
-from autopilot.mission.wpl import Mission, mission_to_items, write_wpl
+from messages.dialect import load
+from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
+from messages.wpl import SPEED_NO_CHANGE, MissionItem, write_wpl
+
+mav = load()
 
 _TURN_SIDES = ("right", "left")
 
@@ -97,6 +106,36 @@ def plan_lawnmower(legs: int, leg_length_m: float, lane_spacing_m: float, turn_r
     return waypoints, radii
 
 
+def mission_items(waypoints_ne_m: Sequence[tuple[float, float]], turn_radii_m: Sequence[float],
+                  speed_m_s: float, origin: GeodeticOrigin) -> list[MissionItem]:
+    """Items for a path: home (= first waypoint) at seq 0, DO_CHANGE_SPEED, waypoints.
+
+    ValueError, before anything is built, on no waypoints, a radius count that differs, a
+    radius that is not finite and >= 0, or a speed that is not finite and > 0.
+    """
+    radii = [float(r) for r in turn_radii_m]
+    if not waypoints_ne_m:
+        raise ValueError("a mission needs at least one waypoint")
+    if len(radii) != len(waypoints_ne_m):
+        raise ValueError(f"{len(waypoints_ne_m)} waypoints but {len(radii)} turn radii")
+    if any(not (math.isfinite(r) and r >= 0.0) for r in radii):
+        raise ValueError(f"turn radii must be finite and >= 0, got {radii}")
+    if not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
+        raise ValueError(f"mission speed must be > 0 m/s, got {speed_m_s}")
+    geo = [origin.to_geodetic(float(n), float(e)) for n, e in waypoints_ne_m]
+    items = [
+        MissionItem(0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_WAYPOINT, current=1,
+                    x=geo[0][0], y=geo[0][1], z=origin.alt_m),
+        MissionItem(1, mav.MAV_FRAME_MISSION, mav.MAV_CMD_DO_CHANGE_SPEED,
+                    param1=float(mav.SPEED_TYPE_GROUNDSPEED), param2=speed_m_s,
+                    param3=SPEED_NO_CHANGE),
+    ]
+    for k, ((lat, lon), radius) in enumerate(zip(geo, radii, strict=True)):
+        items.append(MissionItem(k + 2, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                 mav.MAV_CMD_NAV_WAYPOINT, param3=radius, x=lat, y=lon))
+    return items
+
+
 def write_formation_missions(out_dir: str | pathlib.Path, offsets_m: Sequence[float], *,
                              legs: int, leg_length_m: float, lane_spacing_m: float,
                              turn_radius_m: float, speed_m_s: float,
@@ -114,12 +153,12 @@ def write_formation_missions(out_dir: str | pathlib.Path, offsets_m: Sequence[fl
     for offset in offsets_m:
         wps, radii = plan_lawnmower(legs, leg_length_m, lane_spacing_m, turn_radius_m,
                                     start_ne_m, heading_rad, float(offset), first_turn)
-        missions.append(Mission(wps, radii, speed_m_s))
+        missions.append(mission_items(wps, radii, speed_m_s, origin))
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    for i, mission in enumerate(missions, start=1):
+    for i, items in enumerate(missions, start=1):
         path = out / f"vehicle_{i}.waypoints"
-        write_wpl(mission_to_items(mission, origin), path)
+        write_wpl(items, path)
         paths.append(path)
     return paths

@@ -1,2 +1,3 @@
 """Wire definitions of the MEDUSA stack: the MAVLink dialect (medusa.xml, its generated module
-medusa_dialect.py and the loader dialect.py) and the other wires' codecs. See README.md."""
+medusa_dialect.py and the loader dialect.py), the other wires' codecs, and the files, units and
+ports the vehicle, the ground tool and the launcher share. See README.md."""

@@ -34,21 +34,24 @@ from pathlib import Path as FsPath
 import can
 import numpy as np
 
-from autopilot.mission.geo import GeodeticOrigin
-from autopilot.mission.wpl import mission_from_items, read_wpl
+from autopilot.mission.waypoints import mission_from_items
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
+from messages.angles import wrap_angle_rad
+from messages.geodesy import GeodeticOrigin
+from messages.ports import LOOPBACK_HOST, can_port, mavlink_port
+from messages.units import US_PER_S
+from messages.wpl import read_wpl
+from sitl.acoustic.network import AcousticNetwork
 from sitl.dynamics import medusa
 from sitl.fleet_report import ProcessMetrics, build_report, measure_processes, summary_table, write_report
 from sitl.ground_setup import GroundSetup
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.path_geometry import ReferencePath, reference_path
 from sitl.run_log import RunLog
-from sitl.acoustic.network import AcousticNetwork
 from sitl.scenario import Scenario, load_scenario, parse_speedup
-from sitl.world import US_PER_S, AutopilotEndpoint, World
+from sitl.world import AutopilotEndpoint, World
 
-LOOPBACK = "127.0.0.1"
 CAN_INTERFACE = "udp_loopback"
 HELLO_TIMEOUT_S = 30.0
 SHUTDOWN_TIMEOUT_S = 5.0
@@ -89,8 +92,7 @@ def initial_states(scenario: Scenario, paths: list[ReferencePath]) -> np.ndarray
         n0, e0, h = path.pose(0.0)
         states[i, medusa.X_M] = n0 + st.along_m * math.cos(h) - st.right_m * math.sin(h)
         states[i, medusa.Y_M] = e0 + st.along_m * math.sin(h) + st.right_m * math.cos(h)
-        states[i, medusa.PSI_RAD] = math.atan2(math.sin(h + math.radians(st.heading_error_deg)),
-                                               math.cos(h + math.radians(st.heading_error_deg)))
+        states[i, medusa.PSI_RAD] = wrap_angle_rad(h + math.radians(st.heading_error_deg))
     return states
 
 
@@ -99,14 +101,14 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
     cmd = [
         sys.executable, "-m", "autopilot.main",
         "--vehicle-id", str(vehicle_id),
-        "--lockstep", f"{LOOPBACK}:{lockstep_port}",
+        "--lockstep", f"{LOOPBACK_HOST}:{lockstep_port}",
         "--can-interface", CAN_INTERFACE,
-        "--can-channel", str(scenario.can_port_base + vehicle_id),
+        "--can-channel", str(can_port(vehicle_id, scenario.can_port_base)),
         "--params", str(out_dir / "params" / f"vehicle_{vehicle_id}.param"),
         "--origin", f"{scenario.origin_lat_deg},{scenario.origin_lon_deg}",
     ]
-    cmd += ["--mavlink-port", str(scenario.mavlink_port_base + vehicle_id),
-            "--gcs", f"{LOOPBACK}:{scenario.gcs_port}" if scenario.gcs_port else "none",
+    cmd += ["--mavlink-port", str(mavlink_port(vehicle_id, scenario.mavlink_port_base)),
+            "--gcs", f"{LOOPBACK_HOST}:{scenario.gcs_port}" if scenario.gcs_port else "none",
             "--tlog", str(out_dir / f"vehicle_{vehicle_id}.tlog"),
             "--coop-log", str(out_dir / f"vehicle_{vehicle_id}_coord.csv")]
     if scenario.signing_key_hex:
@@ -149,7 +151,7 @@ class Fleet:
         sc = self.scenario
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.paths = plan_missions(sc, self.out_dir)
-        self.buses = [can.Bus(interface=CAN_INTERFACE, channel=sc.can_port_base + vid, sim_time=True,
+        self.buses = [can.Bus(interface=CAN_INTERFACE, channel=can_port(vid, sc.can_port_base), sim_time=True,
                               drop_own_in_kernel=True) for vid in range(1, sc.vehicles + 1)]
         self.run_log = RunLog(self.out_dir, list(range(1, sc.vehicles + 1)), list(self.paths),
                               [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m,
@@ -157,9 +159,9 @@ class Fleet:
         self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log,
                            acoustic_log_path=self.out_dir / "acoustic.csv")
         self.acoustic = self.world.acoustic
-        self.server = socket.create_server((LOOPBACK, 0))
+        self.server = socket.create_server((LOOPBACK_HOST, 0))
         port = self.server.getsockname()[1]
-        self.say(f"fleet: world lockstep server on tcp {LOOPBACK}:{port}, physics {sc.physics_rate_hz:g} Hz, "
+        self.say(f"fleet: world lockstep server on tcp {LOOPBACK_HOST}:{port}, physics {sc.physics_rate_hz:g} Hz, "
                  f"speed-up {'max' if sc.speedup is None else f'{sc.speedup:g}x'}")
         for vid in range(1, sc.vehicles + 1):
             planned = self.out_dir / "missions" / f"vehicle_{vid}.waypoints"
@@ -172,10 +174,10 @@ class Fleet:
                 self.uploads[vid] = planned
             self.processes[vid] = spawn_autopilot(vid, sc, port, self.out_dir, mission)
             self.say(f"fleet: vehicle {vid}: autopilot pid {self.processes[vid].pid}, "
-                     f"MAVLink udp {LOOPBACK}:{sc.mavlink_port_base + vid}, "
-                     f"CAN udp {LOOPBACK}:{sc.can_port_base + vid}, mission {how}")
+                     f"MAVLink udp {LOOPBACK_HOST}:{mavlink_port(vid, sc.mavlink_port_base)}, "
+                     f"CAN udp {LOOPBACK_HOST}:{can_port(vid, sc.can_port_base)}, mission {how}")
         if sc.gcs_port:
-            self.say(f"fleet: telemetry of every vehicle also goes to udp {LOOPBACK}:{sc.gcs_port} "
+            self.say(f"fleet: telemetry of every vehicle also goes to udp {LOOPBACK_HOST}:{sc.gcs_port} "
                      f"(a ground station listening there sees them all, by system id)")
         self._accept_autopilots()
 

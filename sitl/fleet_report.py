@@ -23,11 +23,12 @@ from pathlib import Path as FsPath
 from typing import Any, Sequence
 
 from messages import lockstep as ls
+from messages.units import US_PER_S
 from sitl.acoustic.network import AcousticNetwork
 from sitl.path_geometry import ReferencePath
 from sitl.run_log import RunLog
 from sitl.scenario import Scenario
-from sitl.world import US_PER_S, World
+from sitl.world import World
 
 REPORT_FILE = "report.json"
 KIB_PER_MIB = 1024.0

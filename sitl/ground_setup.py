@@ -20,22 +20,19 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-from autopilot.mission.wpl import read_wpl
 from gcs_tools.client.command import coop_start, send_command
 from gcs_tools.client.core import GcsError, enum_name, vehicle_connection
 from gcs_tools.client.mission import upload_mission, verify_mission
+from messages.comms_modes import parse_comms
 from messages.dialect import load
-from sitl.scenario import Scenario, parse_comms
+from messages.ports import LOOPBACK_HOST
+from messages.signing_key import signing_key_from_hex
+from messages.wpl import read_wpl
+from sitl.scenario import Scenario
 
 mav = load()
-LOOPBACK = "127.0.0.1"
+#: param1 of MAV_CMD_COMPONENT_ARM_DISARM: 1 arms.
 ARM = 1.0
-COMMS_MODE_IDS = {
-    "continuous": mav.MEDUSA_COMMS_MODE_CONTINUOUS,
-    "periodic": mav.MEDUSA_COMMS_MODE_PERIODIC,
-    "time": mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED,
-    "state": mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED,
-}
 
 
 class GroundSetup:
@@ -56,12 +53,12 @@ class GroundSetup:
 
     def _run(self) -> None:
         sc = self.scenario
-        key = bytes.fromhex(sc.signing_key_hex) if sc.signing_key_hex else None
         timeout_s = sc.setup_timeout_s
         conns = {}
         try:
+            key = signing_key_from_hex(sc.signing_key_hex) if sc.signing_key_hex else None
             for vid, path in sorted(self.mission_files.items()):
-                conn = vehicle_connection(vid, LOOPBACK, sc.mavlink_port_base, signing_key=key)
+                conn = vehicle_connection(vid, LOOPBACK_HOST, sc.mavlink_port_base, signing_key=key)
                 conns[vid] = conn
                 items = read_wpl(path)
                 upload_mission(conn, vid, items, timeout_s)
@@ -70,9 +67,9 @@ class GroundSetup:
                 if result != mav.MAV_RESULT_ACCEPTED:
                     raise GcsError(f"vehicle {vid} refused to arm: {enum_name('MAV_RESULT', result)}")
                 self.log.append(f"vehicle {vid}: mission of {len(items)} items uploaded and verified, armed")
-            mode, rate_hz = parse_comms(sc.comms)
+            comms = parse_comms(sc.comms)
             coop_start(conns, sc.coop_start_s, formation_speed=self.formation_speed_per_s,
-                       comms_mode=COMMS_MODE_IDS[mode], periodic_rate_hz=rate_hz, timeout_s=timeout_s)
+                       comms_mode=comms.mode_id, periodic_rate_hz=comms.rate_hz, timeout_s=timeout_s)
             self.log.append(f"cooperative start at t={sc.coop_start_s:g} s, u_L={self.formation_speed_per_s:.6f} 1/s, "
                             f"comms {sc.comms}: accepted by vehicles {sorted(conns)}")
         except (GcsError, OSError, ValueError) as exc:

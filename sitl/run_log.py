@@ -22,6 +22,7 @@ from pathlib import Path as FsPath
 import can
 
 from messages import lockstep as ls
+from messages.units import US_PER_S
 from sitl.coordination_metrics import CoordinationMetrics
 from sitl.dynamics import medusa
 from sitl.path_geometry import ReferencePath
@@ -117,7 +118,7 @@ class RunLog:
         if snap.t_us == self._last_t_us:
             return
         self._last_t_us = snap.t_us
-        t_s = snap.t_us / 1e6
+        t_s = snap.t_us / US_PER_S
         cur = snap.current_ne_m_s
         gammas: list[float] = []
         all_running = True

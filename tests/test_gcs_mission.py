@@ -12,19 +12,23 @@ checked on a clock of the test's own.
 
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from autopilot.mission.wpl import MissionItem, read_wpl
 from gcs_tools import mission as cli
 from gcs_tools.client import command, core
 from gcs_tools.client import mission as client
 from gcs_tools.status import FleetStatus
 from messages import dialect
+from messages.signing_key import SIGNING_KEY_BYTES, SigningKeyError, parse_signing_key
+from messages.wpl import MissionItem, read_wpl
 
 mav = dialect.load()
 
@@ -355,6 +359,62 @@ def test_signed_link_works_and_unsigned_client_is_ignored(plan_file, capsys):
         assert v.got("BAD_DATA") and v.mission
     finally:
         v.close()
+
+
+#: A key whose bytes all differ, so that a form read wrongly cannot pass as the right key.
+DISTINCT_KEY = bytes(range(1, SIGNING_KEY_BYTES + 1))
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def _key_argument(form: str, tmp_path: Path) -> str:
+    if form == "hex digits":
+        return DISTINCT_KEY.hex()
+    path = tmp_path / "signing.key"
+    if form == "file of hex digits":
+        path.write_text(DISTINCT_KEY.hex().upper() + "\n")
+    else:
+        path.write_bytes(DISTINCT_KEY)
+    return str(path)
+
+
+@pytest.mark.parametrize("form", ["hex digits", "file of hex digits", "file of raw bytes"])
+def test_signing_key_is_accepted_in_every_form_of_the_shared_parser(plan_file, tmp_path, capsys, form):
+    text = _key_argument(form, tmp_path)
+    assert parse_signing_key(text) == DISTINCT_KEY  # the vehicle's parser reads it so too
+    v = ScriptedVehicle(2, signing_key=DISTINCT_KEY)
+    try:
+        rc, _, err = run(capsys, "upload", str(plan_file), *v.args("--signing-key", text))
+        assert rc == 0, err
+        assert len(v.mission) == len(read_wpl(plan_file)) and not v.got("BAD_DATA")
+    finally:
+        v.close()
+
+
+def _ground_tool(*argv: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO_ROOT), os.environ.get("PYTHONPATH")])))
+    return subprocess.run([sys.executable, "-m", "gcs_tools.mission", *argv], capture_output=True, text=True,
+                          env=env, stdin=subprocess.DEVNULL)
+
+
+@pytest.mark.parametrize("command", [("upload", "mission.waypoints", "--vehicle", "1"),
+                                     ("status", "--vehicles", "1", "--once")])
+@pytest.mark.parametrize("bad", ["63 hex digits", "file of 31 bytes", "no such file"])
+def test_bad_signing_key_is_refused_with_the_parsers_message(tmp_path, command, bad):
+    if bad == "63 hex digits":
+        text = DISTINCT_KEY.hex()[:-1]
+    elif bad == "file of 31 bytes":
+        text = str(tmp_path / "short.key")
+        Path(text).write_bytes(DISTINCT_KEY[:-1])
+    else:
+        text = str(tmp_path / "missing.key")
+    with pytest.raises(SigningKeyError) as refused:
+        parse_signing_key(text)
+    done = _ground_tool(*command, "--signing-key", text)
+    assert done.returncode == cli.EXIT_BAD_INPUT, done.stderr
+    assert "Traceback" not in done.stderr and done.stdout == ""
+    assert "--signing-key" in done.stderr and str(refused.value) in done.stderr
+    if bad == "63 hex digits":
+        assert text not in done.stderr  # a mistyped key is never echoed
 
 
 # --------------------------------------------------------------------------- download, clear

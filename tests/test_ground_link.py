@@ -13,10 +13,10 @@ import pytest
 
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink import telemetry
-from autopilot.mission.geo import DEFAULT_ORIGIN
 from autopilot.subsystems.mission_manager import vehicle_mission
 from messages import lockstep as ls
 from messages.dialect import load
+from messages.geodesy import DEFAULT_ORIGIN
 
 from .can_world import US_PER_S, bus_pair
 from .mavlink_wire import GCS_COMP, GCS_SYS

@@ -11,9 +11,10 @@ import struct
 import pytest
 
 from autopilot.mavlink.mission_server import MAX_MISSION_RANGE_M, MISSION_TOTAL_NO_MISSION, MissionServer
-from autopilot.mission.geo import DEFAULT_ORIGIN
-from autopilot.mission.wpl import MissionItem, mission_from_items, parse_wpl
+from autopilot.mission.waypoints import mission_from_items
 from messages.dialect import load
+from messages.geodesy import DEFAULT_ORIGIN
+from messages.wpl import MissionItem, parse_wpl
 
 mav = load()
 

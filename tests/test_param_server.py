@@ -7,13 +7,12 @@ import pytest
 from autopilot.mavlink.param_server import (
     PARAM_PROTOCOL_CAPABILITIES,
     ParamServer,
-    QgcParamRow,
     load_qgc_param_file,
-    read_qgc_param_file,
     write_qgc_param_file,
 )
-from autopilot.params import PARAMETERS, ParamStore, read_param_file
+from autopilot.params import PARAMETERS, ParamStore
 from messages.dialect import load
+from messages.param_file import QgcParamRow, read_param_file, read_qgc_param_file
 
 from .mavlink_wire import GCS_COMP, GCS_SYS, Wire
 

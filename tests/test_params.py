@@ -2,7 +2,8 @@
 
 import pytest
 
-from autopilot.params import PARAMETERS, ParamError, ParamStore, read_param_file
+from autopilot.params import PARAMETERS, ParamError, ParamStore
+from messages.param_file import read_param_file
 
 
 def test_every_parameter_is_declared_once_with_unit_range_and_description():

@@ -4,11 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
 from autopilot.mission.path import Arc, Line, build_path
-from autopilot.mission.wpl import Mission, mission_from_items, read_wpl
-from gcs_tools.survey import plan_lawnmower, write_formation_missions
+from autopilot.mission.waypoints import Mission, mission_from_items
+from gcs_tools.survey import mission_items, plan_lawnmower, write_formation_missions
+from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
+from messages.wpl import format_wpl, read_wpl
 
 LEGS, LEG_M, SPACING_M, R_M = 5, 80.0, 20.0, 10.0
 
@@ -127,4 +129,40 @@ def test_formation_writes_nothing_if_any_vehicle_is_infeasible(tmp_path):
         write_formation_missions(tmp_path, [0.0, 12.0], legs=3, leg_length_m=LEG_M,
                                  lane_spacing_m=SPACING_M, turn_radius_m=R_M, speed_m_s=0.5,
                                  origin=DEFAULT_ORIGIN)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_mission_items_layout_and_the_autopilot_reads_them_back():
+    waypoints, radii, speed_m_s = [(0.0, 0.0), (60.0, 0.0), (60.0, 20.0), (0.0, 20.0)], [0, 10, 10, 0], 0.55
+    items = mission_items(waypoints, radii, speed_m_s, DEFAULT_ORIGIN)
+    assert [it.seq for it in items] == list(range(len(items)))
+    assert items[0].command == mavlink2.MAV_CMD_NAV_WAYPOINT and items[0].current == 1
+    assert (items[0].x, items[0].y) == (items[2].x, items[2].y)
+    assert items[1].command == mavlink2.MAV_CMD_DO_CHANGE_SPEED and items[1].param2 == 0.55
+    back = mission_from_items(read_wpl(format_wpl(items)), DEFAULT_ORIGIN, 0.3)
+    assert back.speed_m_s == speed_m_s
+    assert back.turn_radii_m == radii
+    for got, want in zip(back.waypoints_ne_m, waypoints, strict=True):
+        assert got == pytest.approx(want, abs=1e-6)
+
+
+@pytest.mark.parametrize("waypoints, radii, speed_m_s, match", [
+    ([], [], 0.5, "at least one"),
+    ([(0, 0)], [], 0.5, "turn radii"),
+    ([(0, 0)], [-1], 0.5, "turn radii"),
+    ([(0, 0)], [math.inf], 0.5, "turn radii"),
+    ([(0, 0)], [0], 0.0, "speed"),
+    ([(0, 0)], [0], math.nan, "speed"),
+])
+def test_mission_items_refuse_what_the_autopilot_would_refuse(waypoints, radii, speed_m_s, match):
+    with pytest.raises(ValueError, match=match):
+        mission_items(waypoints, radii, speed_m_s, DEFAULT_ORIGIN)
+    with pytest.raises(ValueError, match=match):
+        Mission(waypoints, radii, speed_m_s)
+
+
+def test_formation_with_a_bad_speed_writes_nothing(tmp_path):
+    with pytest.raises(ValueError, match="speed"):
+        write_formation_missions(tmp_path, [0.0], legs=2, leg_length_m=LEG_M, lane_spacing_m=SPACING_M,
+                                 turn_radius_m=R_M, speed_m_s=0.0, origin=DEFAULT_ORIGIN)
     assert list(tmp_path.iterdir()) == []

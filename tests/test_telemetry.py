@@ -6,8 +6,8 @@ import math
 import pytest
 
 from autopilot.mavlink import telemetry as tm
-from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
 from messages.dialect import load
+from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
 
 mav = load()
 

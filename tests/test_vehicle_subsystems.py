@@ -14,13 +14,13 @@ import pytest
 from autopilot.coop.session import CoopCommand
 from autopilot.main import task_table
 from autopilot.mavlink import telemetry
-from autopilot.mission.geo import DEFAULT_ORIGIN
 from autopilot.scheduler import Task
 from autopilot.subsystems.base import ItemReached, StatusText
 from autopilot.subsystems.mission_manager import vehicle_mission
 from autopilot.subsystems.navigation import Navigation
 from messages import lockstep as ls
 from messages.dialect import load
+from messages.geodesy import DEFAULT_ORIGIN
 from sitl.devices.esc import EscParams
 
 from .can_world import bus_pair

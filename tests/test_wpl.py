@@ -1,19 +1,11 @@
-"""Tests of autopilot.mission.wpl: QGC WPL 110 files and mission conversion."""
+"""Tests of messages.wpl: QGC WPL 110 files, as vehicle, ground tool and launcher read them."""
 
 import pytest
 from pymavlink import mavwp
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.mission.geo import DEFAULT_ORIGIN
-from autopilot.mission.wpl import (
-    Mission,
-    MissionItem,
-    format_wpl,
-    mission_from_items,
-    mission_to_items,
-    read_wpl,
-    write_wpl,
-)
+from messages.geodesy import DEFAULT_ORIGIN
+from messages.wpl import MissionItem, format_wpl, read_wpl, write_wpl
 
 WP = mavlink2.MAV_CMD_NAV_WAYPOINT
 SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED
@@ -99,89 +91,6 @@ def test_malformed_text_raises_with_line_number(text, match):
 def test_format_rejects_non_sequential_items():
     with pytest.raises(ValueError, match="sequential"):
         format_wpl([home(), wp(2, 0.0, 0.0)])
-
-
-def test_mission_from_mavproxy_file_skips_home_and_uses_pass_radius_as_turn_radius():
-    m = mission_from_items(read_wpl(MAVPROXY_TEXT), DEFAULT_ORIGIN, default_speed_m_s=0.3)
-    assert m.speed_m_s == 0.5
-    assert m.turn_radii_m == [0.0, 8.0, 0.0]
-    assert len(m.waypoints_ne_m) == 3
-    assert m.waypoints_ne_m[0] == pytest.approx((0.0, 0.0), abs=1e-6)
-    north, east = m.waypoints_ne_m[1]
-    assert north == pytest.approx(100.0, abs=0.5) and east == pytest.approx(0.0, abs=1e-6)
-
-
-@pytest.mark.parametrize("frame", [mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                   mavlink2.MAV_FRAME_GLOBAL_INT,
-                                   mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT])
-def test_all_global_frames_are_accepted_for_waypoints(frame):
-    m = mission_from_items([home(), wp(1, 30.0, 40.0, frame=frame)], DEFAULT_ORIGIN, 0.4)
-    assert m.waypoints_ne_m[0] == pytest.approx((30.0, 40.0), abs=1e-6)
-
-
-def test_speed_is_last_set_before_first_waypoint():
-    items = [home(), speed(1, 0.3), speed(2, 0.6), wp(3, 0, 0), speed(4, 0.9), wp(5, 10, 0)]
-    assert mission_from_items(items, DEFAULT_ORIGIN, 0.4).speed_m_s == 0.6
-
-
-def test_speed_falls_back_to_first_set_after_then_default():
-    items = [home(), wp(1, 0, 0), speed(2, 0.7), speed(3, 0.2), wp(4, 10, 0)]
-    assert mission_from_items(items, DEFAULT_ORIGIN, 0.4).speed_m_s == 0.7
-    assert mission_from_items([home(), wp(1, 0, 0)], DEFAULT_ORIGIN, 0.4).speed_m_s == 0.4
-
-
-def test_speed_minus_one_is_no_change_and_minus_two_is_default():
-    items = [home(), speed(1, 0.6), speed(2, -1.0), wp(3, 0, 0)]
-    assert mission_from_items(items, DEFAULT_ORIGIN, 0.4).speed_m_s == 0.6
-    items = [home(), speed(1, 0.6), speed(2, -2.0), wp(3, 0, 0)]
-    assert mission_from_items(items, DEFAULT_ORIGIN, 0.4).speed_m_s == 0.4
-
-
-@pytest.mark.parametrize("bad, match", [
-    (MissionItem(2, GLOBAL, mavlink2.MAV_CMD_NAV_LOITER_UNLIM, x=38.69, y=-9.22),
-     "item 2 .*unsupported command"),
-    (MissionItem(2, mavlink2.MAV_FRAME_LOCAL_NED, WP, x=1.0, y=2.0), "item 2 .*unsupported frame"),
-    (MissionItem(2, REL, WP, param3=-5.0, x=38.69, y=-9.22), "item 2 .*turn radius"),
-    (MissionItem(2, REL, WP, x=95.0, y=-9.22), "item 2 .*latitude"),
-    (MissionItem(2, mavlink2.MAV_FRAME_MISSION, SPEED, param2=0.0), "item 2 .*speed"),
-])
-def test_unsupported_items_raise_naming_the_item(bad, match):
-    with pytest.raises(ValueError, match=match):
-        mission_from_items([home(), wp(1, 0, 0), bad], DEFAULT_ORIGIN, 0.4)
-
-
-def test_mission_without_waypoints_or_home_raises():
-    with pytest.raises(ValueError, match="no waypoints"):
-        mission_from_items([home(), speed(1, 0.5)], DEFAULT_ORIGIN, 0.4)
-    with pytest.raises(ValueError, match="empty"):
-        mission_from_items([], DEFAULT_ORIGIN, 0.4)
-    with pytest.raises(ValueError, match="home"):
-        mission_from_items([speed(0, 0.5), wp(1, 0, 0)], DEFAULT_ORIGIN, 0.4)
-
-
-def test_mission_to_items_layout_and_round_trip():
-    m = Mission([(0.0, 0.0), (60.0, 0.0), (60.0, 20.0), (0.0, 20.0)], [0, 10, 10, 0], 0.55)
-    items = mission_to_items(m, DEFAULT_ORIGIN)
-    assert [it.seq for it in items] == list(range(len(items)))
-    assert items[0].command == WP and items[0].current == 1
-    assert (items[0].x, items[0].y) == (items[2].x, items[2].y)
-    assert items[1].command == SPEED and items[1].param2 == 0.55
-    back = mission_from_items(read_wpl(format_wpl(items)), DEFAULT_ORIGIN, 0.3)
-    assert back.speed_m_s == m.speed_m_s
-    assert back.turn_radii_m == m.turn_radii_m
-    for got, want in zip(back.waypoints_ne_m, m.waypoints_ne_m, strict=True):
-        assert got == pytest.approx(want, abs=1e-6)
-
-
-@pytest.mark.parametrize("kw, match", [
-    (dict(waypoints_ne_m=[], turn_radii_m=[], speed_m_s=0.5), "at least one"),
-    (dict(waypoints_ne_m=[(0, 0)], turn_radii_m=[], speed_m_s=0.5), "turn radii"),
-    (dict(waypoints_ne_m=[(0, 0)], turn_radii_m=[-1], speed_m_s=0.5), "turn radii"),
-    (dict(waypoints_ne_m=[(0, 0)], turn_radii_m=[0], speed_m_s=0.0), "speed"),
-])
-def test_mission_validates(kw, match):
-    with pytest.raises(ValueError, match=match):
-        Mission(**kw)
 
 
 def test_mission_item_validates_integer_fields():

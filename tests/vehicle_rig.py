@@ -14,14 +14,14 @@ from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.main import task_table
 from autopilot.mavlink.endpoint import EndpointCounters
-from autopilot.mission.geo import DEFAULT_ORIGIN
-from autopilot.mission.wpl import Mission, mission_to_items
 from autopilot.params import ParamStore
 from autopilot.scheduler import Scheduler
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.vehicle import Vehicle
+from gcs_tools.survey import mission_items as planned_items
 from messages import lockstep as ls
 from messages.dialect import load
+from messages.geodesy import DEFAULT_ORIGIN
 
 from .can_world import DELIVERY_GUARD_S, US_PER_S, CanWorld
 from .mavlink_wire import Wire
@@ -31,11 +31,12 @@ VEHICLE_ID = 1
 COMPONENT_ID = mav.MAV_COMP_ID_AUTOPILOT1
 CRUISE_M_S = 0.5
 #: an L-shaped mission: 40 m north, then 20 m east, with a 5 m turn
-MISSION = Mission([(0.0, 0.0), (40.0, 0.0), (40.0, 20.0)], [0.0, 5.0, 0.0], CRUISE_M_S)
+WAYPOINTS_NE_M = [(0.0, 0.0), (40.0, 0.0), (40.0, 20.0)]
+TURN_RADII_M = [0.0, 5.0, 0.0]
 
 
 def mission_items():
-    return mission_to_items(MISSION, DEFAULT_ORIGIN)
+    return planned_items(WAYPOINTS_NE_M, TURN_RADII_M, CRUISE_M_S, DEFAULT_ORIGIN)
 
 
 @dataclass

@@ -34,8 +34,6 @@ from autopilot.mavlink.command_server import CommandServer
 from autopilot.mavlink.endpoint import MavlinkEndpoint
 from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.param_server import PARAM_PROTOCOL_CAPABILITIES, ParamServer
-from autopilot.mission.geo import GeodeticOrigin
-from autopilot.mission.wpl import MissionItem
 from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
 from autopilot.coop.session import CoopCommand
@@ -44,6 +42,8 @@ from autopilot.subsystems.mission_manager import FIRST_ITEM, vehicle_mission
 from autopilot.vehicle import VehicleInterface, VehicleStatus
 from messages import lockstep as ls
 from messages.dialect import load
+from messages.geodesy import GeodeticOrigin
+from messages.wpl import MissionItem
 
 mav = load()
 log = logging.getLogger("autopilot.ground_link")

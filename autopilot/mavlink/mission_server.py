@@ -54,7 +54,7 @@ Behaviour and the decisions behind it:
   GCSs that fetch every plan type on connect see no error), a clear or a count-0 upload is
   accepted, an upload of any FENCE/RALLY item gets MAV_MISSION_UNSUPPORTED.  Any other type
   (e.g. MAV_MISSION_TYPE_ALL outside a clear) gets MAV_MISSION_UNSUPPORTED.
-* Items (autopilot.mission.wpl.MissionItem, x/y in DEGREES, seq 0 = home as MAVProxy and
+* Items (messages.wpl.MissionItem, x/y in DEGREES, seq 0 = home as MAVProxy and
   ArduPilot send it): MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL, _GLOBAL_RELATIVE_ALT and their
   _INT variants (param3 = turn radius, >= 0 and finite, else MAV_MISSION_INVALID_PARAM3);
   MAV_CMD_DO_CHANGE_SPEED in those frames or MAV_FRAME_MISSION (param2 = speed m/s, > 0, or -1
@@ -87,10 +87,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from autopilot.mission.geo import GeodeticOrigin
-from autopilot.mission.wpl import MissionItem
 from messages.dialect import MAVLINK_ID_MAX, MAVLINK_ID_MIN, SOURCE_SYSTEM_MIN, load
+from messages.geodesy import GeodeticOrigin
 from messages.units import DEG_E7_PER_DEG  # MISSION_ITEM_INT carries degrees * 1e7
+from messages.wpl import MissionItem
 
 mav = load()
 

@@ -5,7 +5,7 @@ PARAM_REQUEST_READ, PARAM_SET answered with PARAM_VALUE; refusals also get STATU
 since the dialect has it, PARAM_ERROR).
 
 Reads:  PARAM_* messages handed to ``ParamServer.handle``; the ParamStore's values and
-        declarations; QGC parameter files (``read_qgc_param_file``).
+        declarations; QGC parameter files (``load_qgc_param_file``).
 Writes: reply messages returned to the caller (nothing is sent from here); the ParamStore
         (which persists its own `.param` file on every accepted set); QGC parameter files
         (``write_qgc_param_file``).
@@ -26,12 +26,12 @@ from __future__ import annotations
 import math
 import os
 import struct
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
 from autopilot.params import PARAM_NAME_MAX_CHARS, ParamError, ParamStore
 from messages.dialect import load
+from messages.param_file import QgcParamRow, format_qgc_param_rows, read_qgc_param_file
 
 mav = load()
 
@@ -228,30 +228,14 @@ class ParamServer:
 
 
 # --- QGC parameter files --------------------------------------------------------------
-# QGroundControl's "Save to file" format: '#' comment lines, then one tab-separated row per
-# parameter: vehicle id, component id, name, value, MAV_PARAM_TYPE.
-
-QGC_HEADER = "# Vehicle-Id\tComponent-Id\tName\tValue\tType\n"
-QGC_FIELDS = 5
-
-
-@dataclass(frozen=True)
-class QgcParamRow:
-    system_id: int
-    component_id: int
-    name: str
-    value: float
-    param_type: int
+# The format (QGroundControl's "Save to file") is messages.param_file's; here, the store's rows.
 
 
 def format_qgc_param_file(store: ParamStore, system_id: int, component_id: int) -> str:
-    lines = [f"# Onboard parameters for Vehicle {system_id}\n", "#\n", "# Stack: MEDUSA\n", "#\n", QGC_HEADER]
-    for p, value in store:
-        # repr round-trips a float exactly; integers are written as integers, as QGC does.
-        text = str(int(value)) if p.integer else repr(float(value))
-        ptype = PARAM_TYPE_INTEGER if p.integer else PARAM_TYPE_FLOAT
-        lines.append(f"{system_id}\t{component_id}\t{p.name}\t{text}\t{ptype}\n")
-    return "".join(lines)
+    """The QGC parameter file of ``store``, as component ``component_id`` of vehicle ``system_id``."""
+    rows = [QgcParamRow(system_id, component_id, p.name, value,
+                        PARAM_TYPE_INTEGER if p.integer else PARAM_TYPE_FLOAT) for p, value in store]
+    return format_qgc_param_rows(rows, system_id)
 
 
 def write_qgc_param_file(store: ParamStore, path: Path, system_id: int, component_id: int) -> None:
@@ -261,27 +245,6 @@ def write_qgc_param_file(store: ParamStore, path: Path, system_id: int, componen
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(format_qgc_param_file(store, system_id, component_id))
     os.replace(tmp, path)  # never a half-written file
-
-
-def read_qgc_param_file(path: Path) -> list[QgcParamRow]:
-    """Parse a QGC parameter file; raises ValueError naming the line of a malformed row."""
-    path = Path(path)
-    rows: list[QgcParamRow] = []
-    for lineno, raw in enumerate(path.read_text().splitlines(), 1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        fields = line.split("\t") if "\t" in line else line.split()
-        fields = [f.strip() for f in fields]
-        if len(fields) != QGC_FIELDS:
-            raise ValueError(f"{path}:{lineno}: expected {QGC_FIELDS} tab-separated fields, got {raw!r}")
-        sysid, compid, name, value, ptype = fields
-        try:
-            row = QgcParamRow(int(sysid), int(compid), name, float(value), int(ptype))
-        except ValueError:
-            raise ValueError(f"{path}:{lineno}: bad number in {raw!r}") from None
-        rows.append(row)
-    return rows
 
 
 def load_qgc_param_file(store: ParamStore, path: Path, system_id: int, component_id: int) -> list[str]:

@@ -38,8 +38,8 @@ from importlib import metadata
 from types import ModuleType
 from typing import Any
 
-from autopilot.mission.geo import GeodeticOrigin
 from messages.dialect import load
+from messages.geodesy import GeodeticOrigin
 
 _mav = load()
 

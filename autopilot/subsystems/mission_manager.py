@@ -26,13 +26,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from autopilot.mission.geo import GeodeticOrigin
 from autopilot.mission.path import Path, build_path
-from autopilot.mission.wpl import MissionItem, mission_from_items, waypoint_seqs
+from autopilot.mission.waypoints import mission_from_items, waypoint_seqs
 from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
 from autopilot.subsystems.base import ACCEPTED, CommandResult, ItemReached, Outbox, refused
 from messages import lockstep as ls
+from messages.geodesy import GeodeticOrigin
+from messages.wpl import MissionItem
 
 #: MAV_CMD_MISSION_START's last item 0: run to the end of the mission
 WHOLE_MISSION = 0

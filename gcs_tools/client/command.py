@@ -18,12 +18,12 @@ from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 from gcs_tools.client.core import (
     DEFAULT_TIMEOUT_S, FLOAT32_MAX, TARGET_COMPONENT, GcsError, Peer, enum_name, mav,
 )
+from messages.units import MS_PER_S
 
 #: COMMAND_LONG.confirmation is a uint8: resends past 255 keep sending 255.
 _CONFIRMATION_MAX = 255
 #: COMMAND_LONG carries seven parameters.
 _COMMAND_PARAMS = 7
-_MS_PER_S = 1000.0
 
 
 def _pairs(conns: Mapping[int, Any] | Iterable[tuple[int, Any]]) -> list[tuple[int, Any]]:
@@ -120,7 +120,7 @@ def fleet_start_time_s(conns: Mapping[int, Any] | Iterable[tuple[int, Any]], del
     if not (math.isfinite(delay_s) and delay_s >= 0.0):
         raise GcsError(f"start delay must be >= 0 s, got {delay_s}")
     latest_ms = max(read_boot_time_ms(c, sid, timeout_s) for sid, c in pairs)
-    return latest_ms / _MS_PER_S + delay_s
+    return latest_ms / MS_PER_S + delay_s
 
 
 def _coop_params(start_time_s: float, formation_speed: float, comms_mode: int,

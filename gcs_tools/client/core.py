@@ -23,24 +23,21 @@ import struct
 import time
 from typing import Any, Callable, Optional, Sequence
 
+from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN, load
 from messages.dialect import connection as mav_connection
-from messages.dialect import load
+from messages.ports import LOOPBACK_HOST, MAVLINK_PORT_BASE, mavlink_port
 
 mav = load()
 
-#: Where vehicle i answers: UDP DEFAULT_HOST:(DEFAULT_PORT_BASE + i).
-DEFAULT_HOST = "127.0.0.1"
-DEFAULT_PORT_BASE = 14600
+#: Ground stations' usual MAVLink system id.
 DEFAULT_SOURCE_SYSTEM = 255
 SOURCE_COMPONENT = mav.MAV_COMP_ID_MISSIONPLANNER
-PORT_MAX = 65535
 #: Default budget of one protocol step (one expected reply), s.
 DEFAULT_TIMEOUT_S = 3.0
 #: Resends of a request within one step (the MAVLink services recommend 5 retries).
 RESEND_RETRIES = 5
 #: The component we address: the vehicle's autopilot.
 TARGET_COMPONENT = mav.MAV_COMP_ID_AUTOPILOT1
-SYSTEM_ID_MIN, SYSTEM_ID_MAX = 1, 255
 #: Largest finite float32, the type of every float field of the protocols used here.
 FLOAT32_MAX = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]
 #: Messages drained per drain() call at most, so a fast telemetry stream cannot stall us.
@@ -74,7 +71,7 @@ def same_float(a: float, b: float) -> bool:
 
 def _valid_system_id(system_id: Any) -> bool:
     return (not isinstance(system_id, bool) and isinstance(system_id, int)
-            and SYSTEM_ID_MIN <= system_id <= SYSTEM_ID_MAX)
+            and SOURCE_SYSTEM_MIN <= system_id <= MAVLINK_ID_MAX)
 
 
 class Peer:
@@ -82,7 +79,7 @@ class Peer:
 
     def __init__(self, conn: Any, system_id: int, timeout_s: float) -> None:
         if not _valid_system_id(system_id):
-            raise GcsError(f"vehicle id must be an int in {SYSTEM_ID_MIN}..{SYSTEM_ID_MAX}, "
+            raise GcsError(f"vehicle id must be an int in {SOURCE_SYSTEM_MIN}..{MAVLINK_ID_MAX}, "
                            f"got {system_id!r}")
         if not (isinstance(timeout_s, (int, float)) and math.isfinite(timeout_s) and timeout_s > 0):
             raise GcsError(f"timeout must be a positive number of seconds, got {timeout_s!r}")
@@ -153,16 +150,17 @@ class Peer:
                 raise self.error(what)
 
 
-def vehicle_connection(system_id: int, host: str = DEFAULT_HOST, port_base: int = DEFAULT_PORT_BASE,
+def vehicle_connection(system_id: int, host: str = LOOPBACK_HOST, port_base: int = MAVLINK_PORT_BASE,
                        source_system: int = DEFAULT_SOURCE_SYSTEM,
                        signing_key: Optional[bytes] = None) -> Any:
     """udpout connection to vehicle ``system_id`` at host:(port_base + id), signing if a
     32-byte key is given, announced with one GCS HEARTBEAT.  GcsError on a bad id or port."""
     if not _valid_system_id(system_id):
-        raise GcsError(f"unknown vehicle {system_id!r}: ids are {SYSTEM_ID_MIN}..{SYSTEM_ID_MAX}")
-    port = port_base + system_id
-    if not 0 < port <= PORT_MAX:
-        raise GcsError(f"vehicle {system_id}: port {port} (port base + id) is not a UDP port")
+        raise GcsError(f"unknown vehicle {system_id!r}: ids are {SOURCE_SYSTEM_MIN}..{MAVLINK_ID_MAX}")
+    try:
+        port = mavlink_port(system_id, port_base)
+    except ValueError as exc:
+        raise GcsError(f"vehicle {system_id}: {exc}") from None
     try:
         conn = mav_connection(f"udpout:{host}:{port}", source_system=source_system,
                               source_component=SOURCE_COMPONENT)

@@ -21,14 +21,14 @@ from __future__ import annotations
 import math
 from typing import Any, Optional, Sequence
 
-from autopilot.mission.wpl import MissionItem
 from gcs_tools.client.core import (
     DEFAULT_TIMEOUT_S, FLOAT32_MAX, TARGET_COMPONENT, GcsError, Peer, enum_name, f32, mav,
     same_float,
 )
+from messages.units import DEG_E7_PER_DEG
+from messages.wpl import MissionItem
 
 MISSION_TYPE = mav.MAV_MISSION_TYPE_MISSION
-DEG_E7_PER_DEG = 1e7
 LOCAL_E4_PER_M = 1e4
 _INT32_MIN, _INT32_MAX = -(2 ** 31), 2 ** 31 - 1
 _UINT8_MAX, _UINT16_MAX = 2 ** 8 - 1, 2 ** 16 - 1

@@ -2,7 +2,7 @@
 
 Reads:  PARAM_VALUEs (and, for integer zero, AUTOPILOT_VERSION) from the vehicle on ``conn``.
 Writes: PARAM_REQUEST_READ, PARAM_REQUEST_LIST and PARAM_SET to the vehicle on ``conn``;
-        nothing on disk (``values_of`` gives what autopilot.params.format_param_file writes).
+        nothing on disk (``values_of`` gives what messages.param_file.format_param_file writes).
 Parameters: ``timeout_s``, the budget of one protocol step (see :mod:`gcs_tools.client.core`).
 
 PARAM_REQUEST_READ / PARAM_REQUEST_LIST / PARAM_SET -> PARAM_VALUE.  A PARAM_SET whose echo
@@ -23,6 +23,7 @@ from gcs_tools.client.core import (
     DEFAULT_TIMEOUT_S, FLOAT32_MAX, TARGET_COMPONENT, GcsError, Peer, enum_name, f32, mav,
     same_float,
 )
+from messages.units import BITS_PER_BYTE
 
 _PARAM_ID_MAX_CHARS = 16
 #: PARAM_REQUEST_READ by name sets param_index to -1.
@@ -40,7 +41,6 @@ _INT_LAYOUT = {
     mav.MAV_PARAM_TYPE_UINT32: (4, False), mav.MAV_PARAM_TYPE_INT32: (4, True),
 }
 ENCODING_FLOAT, ENCODING_C_CAST, ENCODING_BYTEWISE = "float", "c_cast", "bytewise"
-_BITS_PER_BYTE = 8
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ def _bytewise_int(raw: float, param_type: int) -> Optional[int]:
     """The integer bytewise-encoded in raw, or None if raw is not a clean bytewise value."""
     size, signed = _INT_LAYOUT[param_type]
     bits = _bits(raw)
-    width = size * _BITS_PER_BYTE
+    width = size * BITS_PER_BYTE
     value = bits & ((1 << width) - 1)
     if size < 4 and bits >> width:
         return None  # bytes beyond the type are set: not a union of this type
@@ -94,7 +94,7 @@ def _encode_param(value: float, param_type: int, encoding: str, name: str) -> fl
             raise GcsError(f"{name}: {value} does not fit a float32")
         return value
     size, signed = _INT_LAYOUT[param_type]
-    width = size * _BITS_PER_BYTE
+    width = size * BITS_PER_BYTE
     low, high = (-(1 << (width - 1)), (1 << (width - 1)) - 1) if signed else (0, (1 << width) - 1)
     if not (math.isfinite(value) and value.is_integer() and low <= value <= high):
         raise GcsError(f"{name} is an integer parameter ({enum_name('MAV_PARAM_TYPE', param_type)}): "
@@ -241,5 +241,5 @@ def param_equal(param: ParamValue, value: float) -> bool:
 
 
 def values_of(params: Iterable[ParamValue]) -> list[tuple[str, float]]:
-    """(name, value) pairs, for autopilot.params.format_param_file."""
+    """(name, value) pairs, for messages.param_file.format_param_file."""
     return [(p.name, p.value) for p in params]

@@ -8,6 +8,7 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
+from messages.ports import mavlink_port
 from sitl.scenario import load_scenario
 
 # Each fleet run in the test session gets its own CAN port range, so that runs (and
@@ -80,4 +81,4 @@ class BackgroundFleet:
         self.stop()
 
     def port(self, vehicle_id: int) -> int:
-        return self.scenario.mavlink_port_base + vehicle_id
+        return mavlink_port(vehicle_id, self.scenario.mavlink_port_base)

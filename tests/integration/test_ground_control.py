@@ -12,12 +12,14 @@ import socket
 
 import pytest
 
-from autopilot.mission.wpl import MissionItem, read_wpl
 from gcs_tools.client import command
 from gcs_tools.client import core as link
 from gcs_tools.client import mission as mission_proto
 from gcs_tools.client import param as param_proto
 from messages.dialect import load
+from messages.ports import LOOPBACK_HOST
+from messages.units import DEG_E7_PER_DEG
+from messages.wpl import MissionItem, read_wpl
 
 from .fleet_helpers import BackgroundFleet, scenario
 
@@ -41,7 +43,7 @@ def planned_items(fleet, vehicle_id=VEHICLE) -> list[MissionItem]:
 
 
 def connect(fleet, vehicle_id=VEHICLE, key=None):
-    return link.vehicle_connection(vehicle_id, "127.0.0.1", fleet.scenario.mavlink_port_base, signing_key=key)
+    return link.vehicle_connection(vehicle_id, LOOPBACK_HOST, fleet.scenario.mavlink_port_base, signing_key=key)
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +129,7 @@ def test_an_upload_that_stops_half_way_is_cancelled_and_the_old_mission_stays(fl
         it = good[0]
         conn.mav.mission_item_int_send(VEHICLE, mav.MAV_COMP_ID_AUTOPILOT1, 0, it.frame, it.command, 0, 1,
                                        it.param1, it.param2, it.param3, it.param4,
-                                       round(it.x * 1e7), round(it.y * 1e7), it.z, mav.MAV_MISSION_TYPE_MISSION)
+                                       round(it.x * DEG_E7_PER_DEG), round(it.y * DEG_E7_PER_DEG), it.z, mav.MAV_MISSION_TYPE_MISSION)
         # Now the ground station goes silent: the vehicle asks again for item 1 after its
         # timeout, a few times, then gives up.
         re_requests = 0
@@ -188,8 +190,8 @@ def test_garbage_and_bad_crc_frames_are_dropped_and_counted(fleet):
         frame = bytearray(good.pack(mav.MAVLink(None, srcSystem=255, srcComponent=190)))
         frame[-1] ^= 0xFF  # bad CRC
         port = fleet.port(VEHICLE)
-        raw.sendto(bytes(frame), ("127.0.0.1", port))
-        raw.sendto(b"\xfd\x09garbage", ("127.0.0.1", port))  # truncated
+        raw.sendto(bytes(frame), (LOOPBACK_HOST, port))
+        raw.sendto(b"\xfd\x09garbage", (LOOPBACK_HOST, port))  # truncated
         deadline_frames = 0
         while True:
             status = _recv(conn, "SYS_STATUS")

@@ -2,6 +2,8 @@
 
 Reads: geodetic coordinates (degrees) or local coordinates (metres).
 Writes: the other one.  Pure functions of a frozen :class:`GeodeticOrigin`; no IO, no clock.
+One definition for the whole stack: the autopilot (mission items, telemetry), the ground
+tool (planning, --origin) and the launcher all convert with it, so they agree to the bit.
 
 The local frame is the tangent plane (local NED without the down axis) touching the WGS-84
 ellipsoid at the origin, all points taken at the origin's altitude ``alt_m``:

@@ -1,4 +1,4 @@
-"""Tests of autopilot.mission.geo: WGS-84 <-> local tangent plane."""
+"""Tests of messages.geodesy: WGS-84 <-> local tangent plane."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from autopilot.mission.geo import DEFAULT_ORIGIN, GeodeticOrigin
+from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
 
 A_M = 6378137.0
 E2 = (1 / 298.257223563) * (2 - 1 / 298.257223563)
