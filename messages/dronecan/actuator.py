@@ -27,6 +27,8 @@ __all__ = [
     "COMMAND_TYPE_SPEED",
     "COMMAND_TYPE_PWM",
     "POWER_RATING_PCT_UNKNOWN",
+    "PAN_SERVO_NODE_ID",
+    "PAN_ACTUATOR_ID",
     "PRIORITY_ACTUATOR_COMMAND",
     "PRIORITY_ACTUATOR_STATUS",
     "ActuatorCommand",
@@ -36,6 +38,11 @@ __all__ = [
 
 ARRAY_COMMAND_TYPE_NAME = "uavcan.equipment.actuator.ArrayCommand"
 ACTUATOR_STATUS_TYPE_NAME = "uavcan.equipment.actuator.Status"
+
+#: The optical modem head's pan axis: its own node on the vehicle's bus (clear of the
+#: autopilot's and the ESCs' ids) and the actuator id its ArrayCommand entries carry.
+PAN_SERVO_NODE_ID = 30
+PAN_ACTUATOR_ID = 0
 
 # ArduPilot sends actuator commands at HIGH, one step below its esc RawCommand.
 PRIORITY_ACTUATOR_COMMAND = PRIORITY_HIGH
