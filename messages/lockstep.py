@@ -16,18 +16,25 @@ Frames are length-prefixed: u32 little-endian payload length, then a payload who
 first byte is the frame type.
 
 The DONE frame also carries a small "belief" record (the autopilot's navigation
-estimate and mission progress). It is SITL instrumentation for the run log only: a
+estimate and mission progress, and of the optical link: its partner, its alignment state
+and its bulk-transfer counters). It is SITL instrumentation for the run log only: a
 real vehicle reports the same through MAVLink telemetry.
+
+Modems travel like serial ports between the vehicle and its modem: TICK carries what each
+modem received (frames stamped with the end of their reception) and its status, DONE the
+frames the vehicle hands each modem. The acoustic modem comes first, then the optical one,
+whose TICK part also carries the photodiode front end's power readings (time, dBm).
 """
 
 from __future__ import annotations
 
+import math
 import socket
 import struct
 from dataclasses import dataclass
 from typing import ClassVar
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 
 FRAME_HELLO = 1
 FRAME_TICK = 2
@@ -45,6 +52,9 @@ _READING = struct.Struct("<BQdd")
 _DONE = struct.Struct("<BII")
 # belief: north_m, east_m, psi_rad, u_m_s, s_m, path_length_m, cross_track_m, mission_state
 _BELIEF = struct.Struct("<dddddddB")
+# belief, optical part: partner id, alignment state, files completed, bytes delivered,
+# bytes corrupted, bytes lost, resumes
+_BELIEF_OPTICAL = struct.Struct("<BBIQQQI")
 _BYE = struct.Struct("<B")
 # Acoustic modem, carried like a serial port between the vehicle and its modem:
 # TICK: count of received frames, each (reception time us, length) + bytes, then the modem status
@@ -55,6 +65,9 @@ _MODEM_STATUS = struct.Struct("<HII")
 # DONE: count of frames to transmit, each length + bytes
 _MODEM_TX = struct.Struct("<H")
 MAX_MODEM_FRAME_BYTES = 0xFFFF
+# Optical modem, TICK: received frames and status as the acoustic modem's, between them the
+# photodiode readings: count, then each (time us, power dBm)
+_OPTICAL_POWER = struct.Struct("<Qd")
 
 MAX_FRAME_BYTES = 1 << 20
 
@@ -155,7 +168,7 @@ def _decode_reading(kind: int, t_us: int, value0: float, value1: float) -> Senso
 
 @dataclass(frozen=True)
 class ModemRx:
-    """Bytes the acoustic modem received, stamped with the end of their reception."""
+    """Bytes a modem (acoustic or optical) received, stamped with the end of their reception."""
 
     rx_t_us: int
     data: bytes
@@ -169,6 +182,14 @@ class ModemStatus:
 
 
 @dataclass(frozen=True)
+class OpticalPower:
+    """One reading of the optical modem's photodiode front end: received power, dBm."""
+
+    t_us: int
+    power_dbm: float
+
+
+@dataclass(frozen=True)
 class Tick:
     seq: int
     t_us: int
@@ -177,6 +198,9 @@ class Tick:
     readings: tuple[SensorSample, ...]
     modem_rx: tuple[ModemRx, ...] = ()
     modem_status: ModemStatus = ModemStatus()
+    optical_rx: tuple[ModemRx, ...] = ()
+    optical_power: tuple[OpticalPower, ...] = ()
+    optical_status: ModemStatus = ModemStatus()
 
 
 @dataclass(frozen=True)
@@ -189,6 +213,16 @@ class Belief:
     path_length_m: float = 0.0
     cross_track_m: float = 0.0
     mission_state: int = MISSION_IDLE
+    # Optical link, for the run log: the current optical partner's vehicle id (0: none),
+    # the alignment state (a MEDUSA_ALIGN_STATE value of the dialect), and the bulk-data
+    # counters of what this vehicle has pulled from its partners since boot.
+    optical_partner: int = 0
+    align_state: int = 0
+    files_completed: int = 0
+    bytes_delivered: int = 0
+    bytes_corrupted: int = 0
+    bytes_lost: int = 0
+    resumes: int = 0
 
 
 @dataclass(frozen=True)
@@ -196,7 +230,8 @@ class Done:
     seq: int
     can_tx_count: int
     belief: Belief
-    modem_tx: tuple[bytes, ...] = ()  # frames handed to the acoustic modem this tick
+    modem_tx: tuple[bytes, ...] = ()    # frames handed to the acoustic modem this tick
+    optical_tx: tuple[bytes, ...] = ()  # frames handed to the optical modem this tick
 
 
 def encode_hello(h: Hello) -> bytes:
@@ -212,7 +247,34 @@ def encode_tick(t: Tick) -> bytes:
         parts.append(rx.data)
     st = t.modem_status
     parts.append(_MODEM_STATUS.pack(st.queue_len, st.sent, st.dropped))
+    _pack_modem_rx(parts, t.optical_rx)
+    parts.append(_COUNT.pack(len(t.optical_power)))
+    parts.extend(_OPTICAL_POWER.pack(p.t_us, p.power_dbm) for p in t.optical_power)
+    _pack_modem_status(parts, t.optical_status)
     return _frame(b"".join(parts))
+
+
+def _pack_modem_rx(parts: list[bytes], frames: tuple[ModemRx, ...]) -> None:
+    parts.append(_COUNT.pack(len(frames)))
+    for rx in frames:
+        parts.append(_MODEM_RX.pack(rx.rx_t_us, _checked_len(rx.data)))
+        parts.append(rx.data)
+
+
+def _pack_modem_status(parts: list[bytes], st: ModemStatus) -> None:
+    parts.append(_MODEM_STATUS.pack(st.queue_len, st.sent, st.dropped))
+
+
+def _pack_belief_optical(b: Belief) -> bytes:
+    try:
+        return _BELIEF_OPTICAL.pack(b.optical_partner, b.align_state, b.files_completed, b.bytes_delivered,
+                                    b.bytes_corrupted, b.bytes_lost, b.resumes)
+    except struct.error as exc:
+        raise ValueError(f"belief's optical fields do not fit the lockstep record: {exc}") from None
+
+
+def _pack_modem_tx(frames: tuple[bytes, ...]) -> bytes:
+    return _COUNT.pack(len(frames)) + b"".join(_MODEM_TX.pack(_checked_len(f)) + f for f in frames)
 
 
 def _checked_len(data: bytes) -> int:
@@ -226,8 +288,9 @@ def encode_done(d: Done) -> bytes:
     return _frame(
         _DONE.pack(FRAME_DONE, d.seq, d.can_tx_count)
         + _BELIEF.pack(b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.path_length_m, b.cross_track_m, b.mission_state)
-        + _COUNT.pack(len(d.modem_tx))
-        + b"".join(_MODEM_TX.pack(_checked_len(f)) + f for f in d.modem_tx)
+        + _pack_belief_optical(b)
+        + _pack_modem_tx(d.modem_tx)
+        + _pack_modem_tx(d.optical_tx)
     )
 
 
@@ -248,35 +311,35 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
             for _i in range(n):
                 readings.append(_decode_reading(*_READING.unpack_from(payload, pos)))
                 pos += _READING.size
-            (n_rx,) = _COUNT.unpack_from(payload, pos)
+            rx, pos = _unpack_modem_rx(payload, pos)
+            status, pos = _unpack_modem_status(payload, pos)
+            optical_rx, pos = _unpack_modem_rx(payload, pos)
+            (n_power,) = _COUNT.unpack_from(payload, pos)
             pos += _COUNT.size
-            rx = []
-            for _i in range(n_rx):
-                rx_t_us, size = _MODEM_RX.unpack_from(payload, pos)
-                pos += _MODEM_RX.size
-                rx.append(ModemRx(rx_t_us, _take(payload, pos, size)))
-                pos += size
-            status = ModemStatus(*_MODEM_STATUS.unpack_from(payload, pos))
-            pos += _MODEM_STATUS.size
+            power = []
+            for _i in range(n_power):
+                p_t_us, p_dbm = _OPTICAL_POWER.unpack_from(payload, pos)
+                if not math.isfinite(p_dbm):
+                    raise ProtocolError(f"optical power reading {p_dbm} dBm is not a finite number")
+                power.append(OpticalPower(p_t_us, p_dbm))
+                pos += _OPTICAL_POWER.size
+            optical_status, pos = _unpack_modem_status(payload, pos)
             if pos != len(payload):
                 raise ProtocolError(f"TICK length {len(payload)} != {pos}")
-            return Tick(seq, t_us, sid, count, tuple(readings), tuple(rx), status)
+            return Tick(seq, t_us, sid, count, tuple(readings), rx, status, optical_rx, tuple(power),
+                        optical_status)
         if kind == FRAME_DONE:
             _, seq, count = _DONE.unpack_from(payload, 0)
             pos = _DONE.size
-            belief = Belief(*_BELIEF.unpack_from(payload, pos))
+            belief_fields = _BELIEF.unpack_from(payload, pos)
             pos += _BELIEF.size
-            (n_tx,) = _COUNT.unpack_from(payload, pos)
-            pos += _COUNT.size
-            tx = []
-            for _i in range(n_tx):
-                (size,) = _MODEM_TX.unpack_from(payload, pos)
-                pos += _MODEM_TX.size
-                tx.append(_take(payload, pos, size))
-                pos += size
+            belief = Belief(*belief_fields, *_BELIEF_OPTICAL.unpack_from(payload, pos))
+            pos += _BELIEF_OPTICAL.size
+            tx, pos = _unpack_modem_tx(payload, pos)
+            optical_tx, pos = _unpack_modem_tx(payload, pos)
             if pos != len(payload):
                 raise ProtocolError(f"DONE length {len(payload)} != {pos}")
-            return Done(seq, count, belief, tuple(tx))
+            return Done(seq, count, belief, tx, optical_tx)
         if kind == FRAME_HELLO:
             if len(payload) != _HELLO.size:
                 raise ProtocolError(f"HELLO length {len(payload)}")
@@ -289,6 +352,34 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
     except struct.error as exc:
         raise ProtocolError(f"truncated lockstep frame type {kind}: {exc}") from exc
     raise ProtocolError(f"unknown lockstep frame type {kind}")
+
+
+def _unpack_modem_rx(payload: bytes, pos: int) -> tuple[tuple[ModemRx, ...], int]:
+    (n_rx,) = _COUNT.unpack_from(payload, pos)
+    pos += _COUNT.size
+    rx = []
+    for _i in range(n_rx):
+        rx_t_us, size = _MODEM_RX.unpack_from(payload, pos)
+        pos += _MODEM_RX.size
+        rx.append(ModemRx(rx_t_us, _take(payload, pos, size)))
+        pos += size
+    return tuple(rx), pos
+
+
+def _unpack_modem_status(payload: bytes, pos: int) -> tuple[ModemStatus, int]:
+    return ModemStatus(*_MODEM_STATUS.unpack_from(payload, pos)), pos + _MODEM_STATUS.size
+
+
+def _unpack_modem_tx(payload: bytes, pos: int) -> tuple[tuple[bytes, ...], int]:
+    (n_tx,) = _COUNT.unpack_from(payload, pos)
+    pos += _COUNT.size
+    tx = []
+    for _i in range(n_tx):
+        (size,) = _MODEM_TX.unpack_from(payload, pos)
+        pos += _MODEM_TX.size
+        tx.append(_take(payload, pos, size))
+        pos += size
+    return tuple(tx), pos
 
 
 def _take(payload: bytes, pos: int, size: int) -> bytes:

@@ -1,5 +1,6 @@
 """Lockstep frames round-trip and malformed ones are refused."""
 
+import math
 import socket
 import struct
 
@@ -60,13 +61,63 @@ def test_tick_and_done_carry_acoustic_modem_frames():
     assert roundtrip(ls.encode_done(d)) == d
 
 
+def _cut_after(payload: bytes, marker: bytes, extra: int = 0) -> bytes:
+    return payload[:payload.index(marker) + len(marker) + extra]
+
+
 @pytest.mark.parametrize("payload", [
-    ls.encode_done(ls.Done(1, 1, ls.Belief(), (b"abcdef",)))[4:-1],           # frame cut short
-    ls.encode_tick(ls.Tick(1, 2, 3, 4, (), (ls.ModemRx(5, b"xyz"),)))[4:-11],  # status missing
+    ls.encode_done(ls.Done(1, 1, ls.Belief(), (b"abcdef",)))[4:-1],           # optical tx count missing
+    _cut_after(ls.encode_done(ls.Done(1, 1, ls.Belief(), (b"abcdef",)))[4:], b"abcdef"[:3]),  # frame cut short
+    _cut_after(ls.encode_tick(ls.Tick(1, 2, 3, 4, (), (ls.ModemRx(5, b"xyz"),)))[4:], b"xyz", 3),  # status cut
 ])
 def test_truncated_modem_frames_raise_protocol_error(payload):
     with pytest.raises(ls.ProtocolError):
         ls.decode(payload)
+
+
+OPTICAL_BELIEF = ls.Belief(1.0, 2.0, 0.1, 0.5, 10.0, 400.0, -0.2, ls.MISSION_ACTIVE, optical_partner=2,
+                           align_state=3, files_completed=4, bytes_delivered=5_000_000_000,
+                           bytes_corrupted=6, bytes_lost=7, resumes=8)
+
+
+def test_tick_and_done_carry_the_optical_modem_and_the_optical_belief():
+    t = ls.Tick(9, 3_000_000, 99, 12, (), (ls.ModemRx(2_950_000, b"acoustic"),),
+                ls.ModemStatus(1, 2, 3),
+                optical_rx=(ls.ModemRx(2_990_000, b"\xfd" + bytes(range(200))), ls.ModemRx(2_992_300, b"x")),
+                optical_power=(ls.OpticalPower(2_950_000, -33.4), ls.OpticalPower(3_000_000, -60.0)),
+                optical_status=ls.ModemStatus(queue_len=5, sent=600, dropped=7))
+    assert roundtrip(ls.encode_tick(t)) == t
+    d = ls.Done(5, 41, OPTICAL_BELIEF, (b"acoustic",), (b"optical one", b"optical two"))
+    assert roundtrip(ls.encode_done(d)) == d
+
+
+def test_todays_callers_need_not_know_the_optical_fields():
+    d = roundtrip(ls.encode_done(ls.Done(6, 1, ls.Belief(1.0, 2.0, 0.1, 0.5, 10.0, 400.0, -0.2, ls.MISSION_ACTIVE),
+                                         (b"a",))))
+    assert d.optical_tx == () and d.belief.optical_partner == 0 and d.belief.resumes == 0
+    t = roundtrip(ls.encode_tick(ls.Tick(1, 2, 3, 4, ())))
+    assert (t.optical_rx, t.optical_power, t.optical_status) == ((), (), ls.ModemStatus())
+
+
+def test_non_finite_optical_power_is_refused():
+    good = ls.encode_tick(ls.Tick(1, 2, 3, 4, (), optical_power=(ls.OpticalPower(5, -40.0),)))[4:]
+    for bad in (math.nan, math.inf, -math.inf):
+        payload = good.replace(struct.pack("<d", -40.0), struct.pack("<d", bad))
+        with pytest.raises(ls.ProtocolError, match="optical power"):
+            ls.decode(payload)
+
+
+def test_optical_belief_fields_out_of_range_are_refused_when_encoding():
+    for bad in (ls.Belief(optical_partner=256), ls.Belief(align_state=-1), ls.Belief(resumes=2 ** 32)):
+        with pytest.raises(ValueError, match="optical"):
+            ls.encode_done(ls.Done(1, 1, bad))
+
+
+def test_an_older_peer_is_refused_at_hello():
+    hello = bytearray(ls.encode_hello(ls.Hello(5, 1234, 50_000))[4:])
+    hello[1] = ls.PROTOCOL_VERSION - 1
+    with pytest.raises(ls.ProtocolError, match="version"):
+        ls.decode(bytes(hello))
 
 
 def test_hello_and_bye():

@@ -1,8 +1,10 @@
 """The autopilot's end of the lockstep link to the SITL world.
 
 Connects to the world, introduces itself (vehicle id, CAN sender id, tick period), then
-yields TICKs and sends DONEs. On a real vehicle this module does not exist: there the
-clock is the hardware's and sensor readings come from drivers.
+yields TICKs (sensor readings; what the acoustic and optical modems received, with their
+status; the optical modem's photodiode readings) and sends DONEs. On a real vehicle this
+module does not exist: there the clock is the hardware's and sensor readings come from
+drivers.
 """
 
 from __future__ import annotations
@@ -35,8 +37,11 @@ class LockstepClient:
             raise ls.ProtocolError(f"expected TICK, got {frame!r}")
         return frame
 
-    def done(self, seq: int, can_tx_count: int, belief: ls.Belief, modem_tx: tuple[bytes, ...] = ()) -> None:
-        self.link.send(ls.encode_done(ls.Done(seq, can_tx_count, belief, modem_tx)))
+    def done(self, seq: int, can_tx_count: int, belief: ls.Belief, modem_tx: tuple[bytes, ...] = (),
+             optical_tx: tuple[bytes, ...] = ()) -> None:
+        """Answer a tick: CAN frames sent, the belief record, and the frames handed to the
+        acoustic (``modem_tx``) and optical (``optical_tx``) modems this tick."""
+        self.link.send(ls.encode_done(ls.Done(seq, can_tx_count, belief, modem_tx, optical_tx)))
 
     def close(self) -> None:
         self.link.close()
