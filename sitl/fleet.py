@@ -12,6 +12,7 @@ writes the run folder DIR:
                                 (built by sitl.fleet_report)
     vehicle_<i>.csv             truth and the autopilot's belief, side by side
     vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
+    optical.csv                 per optical pair and log instant (with the optical link on)
     vehicle_<i>_autopilot.log   the autopilot process's own output
     missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
 
@@ -155,7 +156,8 @@ class Fleet:
                               [f"can{vid}" for vid in range(1, sc.vehicles + 1)], sc.coord_converged_m,
                               sc.coord_steady_after_s)
         self.world = World(sc, initial_states(sc, self.paths), self.buses, run_log=self.run_log,
-                           acoustic_log_path=self.out_dir / "acoustic.csv")
+                           acoustic_log_path=self.out_dir / "acoustic.csv",
+                           optical_log_path=self.out_dir / "optical.csv")
         self.acoustic = self.world.acoustic
         self.server = socket.create_server((LOOPBACK, 0))
         port = self.server.getsockname()[1]
@@ -272,6 +274,8 @@ class Fleet:
                     ap.link.close()
         if self.acoustic is not None:
             self.acoustic.close()
+        if self.world is not None and self.world.optical is not None:
+            self.world.optical.close()
         for p in self.processes.values():
             try:
                 p.wait(timeout=SHUTDOWN_TIMEOUT_S)

@@ -11,7 +11,8 @@ Parameters: none of its own; the scenario's seed, speed-up and comms are copied 
 report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
 peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, fleet
 (coordination summary) and vehicles (by id: cross-track RMS, max and samples, mission
-completion and progress, path length, liveness, ESC timeouts, CAN counters, acoustic).
+completion and progress, path length, liveness, ESC timeouts, CAN counters, acoustic);
+with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk).
 """
 
 from __future__ import annotations
@@ -110,6 +111,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "comms": scenario.comms,
         "fleet": run_log.coordination.summary(),
         "vehicles": vehicles,
+        **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
     }
 
 

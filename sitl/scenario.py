@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from autopilot.params import PARAMETERS
 from messages.comms_modes import parse_comms
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
 from messages.signing_key import SigningKeyError, signing_key_from_hex
@@ -20,6 +21,8 @@ from sitl.acoustic.medium import AcousticParams
 from sitl.devices.acoustic_modem import ModemParams
 from sitl.devices.esc import EscParams
 from sitl.devices.nav_sensors import NavSensorParams
+from sitl.devices.pan_servo import PanServoParams
+from sitl.optical.spec import OpticalSpec
 
 DEFAULT_SCENARIO = Path(__file__).with_name("scenarios") / "demo.toml"
 
@@ -98,6 +101,10 @@ class Scenario:
     autopilot_params: dict[str, float] = field(default_factory=dict)
     acoustic: AcousticParams = AcousticParams()
     modem: ModemParams = ModemParams()
+    # The optical link (off unless enabled): link budget, modem, heads; and each vehicle's
+    # pan servo, which exists only with the optical link.
+    optical: OpticalSpec = OpticalSpec()
+    pan: PanServoParams = PanServoParams()
 
     def offsets_m(self) -> list[float]:
         if self.formation_offsets_m:
@@ -150,11 +157,21 @@ class Scenario:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
         self.offsets_m()
+        if self.optical.enabled:
+            pan_max_deg = self.autopilot_params.get("OPT_PAN_MAX_DEG", _default_param("OPT_PAN_MAX_DEG"))
+            if pan_max_deg > self.pan.travel_deg:
+                raise ValueError(f"[pan] travel_deg = {self.pan.travel_deg:g} is less than the autopilot's "
+                                 f"OPT_PAN_MAX_DEG = {pan_max_deg:g}: the servo would refuse its commands")
         return self
 
 
+def _default_param(name: str) -> float:
+    """A parameter's default, from the autopilot's registry (the only place it lives)."""
+    return next(p.default for p in PARAMETERS if p.name == name)
+
+
 _NESTED = {"lawnmower": LawnmowerSpec, "current": CurrentSpec, "sensors": NavSensorParams, "esc": EscParams,
-           "acoustic": AcousticParams, "modem": ModemParams}
+           "acoustic": AcousticParams, "modem": ModemParams, "optical": OpticalSpec, "pan": PanServoParams}
 
 
 def _build(cls, table: dict[str, Any], where: str):
@@ -162,7 +179,10 @@ def _build(cls, table: dict[str, Any], where: str):
     unknown = set(table) - known
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(known)}")
-    return cls(**table)
+    try:
+        return cls(**table)
+    except ValueError as exc:
+        raise ValueError(f"{where} {exc}") from None
 
 
 def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:

@@ -27,8 +27,15 @@ An autopilot that exits (its socket closes) or does not answer within
 simulated with whatever its ESCs do (they stop the thrusters after their command
 timeout).
 
+With the scenario's optical link enabled, each vehicle's bus also has a pan servo
+(sitl.devices.pan_servo) turning its optical modem head, and the world steps the optical
+network (sitl.optical.network) after the physics, with each head's true position and beam
+axis (true heading + the servo's true pan angle); TICK carries each optical modem's
+receptions, photodiode readings and status, DONE the frames to send, and optical.csv logs
+every pair. Disabled (the default), none of that exists and the run is what it was before.
+
 Reads: the scenario, the autopilots' DONE frames and CAN frames. Writes: TICK frames,
-ESC CAN frames, and the run log through `RunLog`.
+ESC and pan servo CAN frames, the run log through `RunLog`, and optical.csv.
 """
 
 from __future__ import annotations
@@ -47,10 +54,12 @@ from messages import dronecan as codec
 from messages import lockstep as ls
 from sitl.devices.esc import EscNode
 from sitl.devices.nav_sensors import NavSensorSuite, lockstep_sample
+from sitl.devices.pan_servo import PanServoNode
 from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
 from sitl.acoustic.network import AcousticNetwork
+from sitl.optical.network import OpticalNetwork, OpticalSnapshot
 from sitl.pacer import Pacer
 from sitl.run_log import TruthSnapshot
 from sitl.scenario import Scenario, parse_comms
@@ -63,6 +72,7 @@ ESC_COUNT = 2
 RNG_SENSORS = 1
 RNG_CURRENT = 2
 RNG_ACOUSTIC = 3
+RNG_OPTICAL = 4
 # columns (north, east) of the state the acoustic medium needs
 MEDIUM_XY_COLUMNS = [medusa.X_M, medusa.Y_M]
 
@@ -84,6 +94,8 @@ class AutopilotEndpoint:
     dropped_at_us: int | None = None
     pending: list[ls.SensorSample] = field(default_factory=list)
     pending_modem: list[ls.ModemRx] = field(default_factory=list)
+    pending_optical: list[ls.ModemRx] = field(default_factory=list)
+    pending_optical_power: list[ls.OpticalPower] = field(default_factory=list)
     belief: ls.Belief = ls.Belief()
     expected_can_count: int = 0
 
@@ -98,6 +110,7 @@ class VehicleBus:
     bus: can.BusABC
     decoder: codec.TransferDecoder
     escs: list[EscNode]
+    pan: PanServoNode | None = None     # the optical head's pan axis, with the optical link
     next_poll_us: int = 0
     log_backlog: list[can.Message] = field(default_factory=list)
 
@@ -112,6 +125,7 @@ class World:
         model_params: medusa.MedusaParams = medusa.MedusaParams(),
         run_log=None,
         acoustic_log_path: FsPath | None = None,
+        optical_log_path: FsPath | None = None,
     ) -> None:
         n = scenario.vehicles
         if initial_states.shape != (n, 6):
@@ -141,6 +155,7 @@ class World:
                 bus=b,
                 decoder=codec.TransferDecoder(),
                 escs=[EscNode(nid, k, i, self.bank, scenario.esc) for k, nid in enumerate(codec.ESC_NODE_IDS)],
+                pan=PanServoNode(scenario.pan) if scenario.optical.enabled else None,
             )
             for i, b in enumerate(buses)
         ]
@@ -150,6 +165,12 @@ class World:
                                         np.random.default_rng([scenario.seed, RNG_ACOUSTIC]),
                                         ideal=parse_comms(scenario.comms)[0] == "continuous",
                                         log_path=acoustic_log_path)
+        self.optical: OpticalNetwork | None = None
+        if scenario.optical.enabled:
+            self.optical = OpticalNetwork(n, scenario.optical,
+                                          np.random.default_rng([scenario.seed, RNG_OPTICAL]),
+                                          log_path=optical_log_path)
+            self._step_optical()    # the heads' geometry at t = 0, for the first log row
         self._log_period_us = round(US_PER_S / scenario.log_rate_hz)
         self._next_log_us = 0
         self._kills = sorted((round(f.kill_at_s * US_PER_S), f.vehicle) for f in scenario.faults)
@@ -157,7 +178,7 @@ class World:
         self._thruster_delay_us = round(thruster_params.delay_s * US_PER_S)
         # vehicle index -> (autopilot, tick time) of ticks sent whose DONE is not read yet
         self._outstanding: dict[int, tuple[AutopilotEndpoint, int]] = {}
-        self._deferred_rows: list[TruthSnapshot] = []
+        self._deferred_rows: list[tuple[TruthSnapshot, OpticalSnapshot | None]] = []
         self.on_progress: Callable[[World], None] | None = None
         #: set from another thread (e.g. a test or a UI) to end the run at the next step
         self.stop_requested = False
@@ -238,6 +259,10 @@ class World:
                 for f in frames:
                     vb.bus.send(f)
                     self._log_frame(i, vb, f)
+            if vb.pan is not None and t_us >= vb.pan.next_event_us():
+                for f in vb.pan.step(t_us):
+                    vb.bus.send(f)
+                    self._log_frame(i, vb, f)
         self._write_log()
         # Physics from t to t + dt with the thrust the ESCs produce over this step.
         self.thrust_N = self.bank.step(t_us)
@@ -256,7 +281,20 @@ class World:
             ap = self.autopilots.get(i)
             if rx and ap is not None and ap.alive:
                 ap.pending_modem.extend(rx)
+        if self.optical is not None:
+            self._step_optical()
         self.pacer.wait_until(self.t_s)
+
+    def _step_optical(self) -> None:
+        pan_rad = [vb.pan.advance(self.t_us) for vb in self.vbus]
+        self.optical.step(self.t_us, self.state, pan_rad)
+        for i in range(self.n):
+            rx = self.optical.take_received(i)
+            power = self.optical.take_power(i)
+            ap = self.autopilots.get(i)
+            if ap is not None and ap.alive:
+                ap.pending_optical.extend(rx)
+                ap.pending_optical_power.extend(power)
 
     # ------------------------------------------------------------- lockstep
     def _send_tick(self, ap: AutopilotEndpoint, t_us: int) -> None:
@@ -264,9 +302,14 @@ class World:
         ap.seq += 1
         ap.next_tick_us += ap.tick_period_us
         tick = ls.Tick(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), tuple(ap.pending),
-                       tuple(ap.pending_modem), self.acoustic.status(ap.vehicle_index))
+                       tuple(ap.pending_modem), self.acoustic.status(ap.vehicle_index),
+                       optical_rx=tuple(ap.pending_optical), optical_power=tuple(ap.pending_optical_power),
+                       optical_status=(self.optical.status(ap.vehicle_index) if self.optical is not None
+                                       else ls.ModemStatus()))
         ap.pending.clear()
         ap.pending_modem.clear()
+        ap.pending_optical.clear()
+        ap.pending_optical_power.clear()
         try:
             ap.link.send(ls.encode_tick(tick))
             self.ticks_sent += 1
@@ -318,6 +361,9 @@ class World:
             # The frames reach the modem's queue now (in a pipelined tick, one tick after the
             # autopilot wrote them: the serial line and modem firmware latency).
             self.acoustic.submit(ap.vehicle_index, reply.modem_tx, self.t_us)
+        if reply.optical_tx and self.optical is not None:
+            # A vehicle without an optical modem writes to a port with nothing behind it.
+            self.optical.submit(ap.vehicle_index, reply.optical_tx, self.t_us)
 
     def _service_bus(self, i: int, vb: VehicleBus, ap: AutopilotEndpoint | None, t_us: int) -> None:
         frames: list[can.Message]
@@ -336,6 +382,8 @@ class World:
             if decoded is not None:
                 for esc in vb.escs:
                     esc.on_transfer(t_us, decoded)
+                if vb.pan is not None:
+                    vb.pan.on_transfer(t_us, decoded)
 
     def _drop(self, ap: AutopilotEndpoint, t_us: int, reason: str) -> None:
         if not ap.alive:
@@ -359,7 +407,7 @@ class World:
 
     # --------------------------------------------------------------- logging
     def _write_log(self, force: bool = False) -> None:
-        if self.run_log is None or (not force and self.t_us < self._next_log_us):
+        if (self.run_log is None and self.optical is None) or (not force and self.t_us < self._next_log_us):
             return
         if not force:
             self._next_log_us += self._log_period_us
@@ -371,15 +419,23 @@ class World:
             rpm=self.bank.rpm.tolist(),
             commanded_percent=self.bank.commanded_percent.tolist(),
         )
+        optical = self.optical.snapshot(self.t_us) if self.optical is not None else None
         if self._outstanding:
-            self._deferred_rows.append(snap)  # the beliefs at this time are still being computed
+            # the beliefs at this time are still being computed
+            self._deferred_rows.append((snap, optical))
         else:
-            self.run_log.sample(snap, self.autopilots)
+            self._emit_rows(snap, optical)
 
     def _flush_deferred_rows(self) -> None:
-        for snap in self._deferred_rows:
-            self.run_log.sample(snap, self.autopilots)
+        for snap, optical in self._deferred_rows:
+            self._emit_rows(snap, optical)
         self._deferred_rows.clear()
+
+    def _emit_rows(self, snap: TruthSnapshot, optical: OpticalSnapshot | None) -> None:
+        if self.run_log is not None:
+            self.run_log.sample(snap, self.autopilots)
+        if optical is not None:
+            self.optical.log_row(optical, self.autopilots)
 
 
 def _sender_id(bus: can.BusABC) -> int:
