@@ -7,6 +7,9 @@ calibrated so the link just closes at boresight at 2 m; also the data of the pap
 ``medium``: ``OpticalMedium``, the line-of-sight water between the modem heads: per-head
 transmit queues, airtime, frame losses drawn from the link budget at the current geometry,
 and the optical power each photodiode sees.
+``spec``: ``OpticalSpec``, the scenario's ``[optical]`` table, which builds the three above.
+``network``: ``OpticalNetwork``, the world's medium and per-vehicle modems
+(``sitl.devices.optical_modem``), stepped with the heads' true geometry, and optical.csv.
 
 Nothing is imported here, so that ``python -m sitl.optical.link_budget`` runs the module once.
 """
