@@ -23,6 +23,7 @@ import argparse
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from typing import TextIO
 
@@ -34,6 +35,8 @@ __all__ = ["format_candump_line", "run", "main"]
 
 DEFAULT_INTERFACE = "udp_loopback"
 CAN_ERR_FLAG = 0x20000000
+#: Longest a read waits before looking again whether Ctrl-C or SIGTERM asked it to stop, s.
+STOP_POLL_S = 0.1
 _ID_MASK_29 = 0x1FFFFFFF
 _CLASSIC_MAX_BYTES = 8
 # Width of the frame text of a full 8-byte extended frame, so decoded text lines up.
@@ -131,17 +134,22 @@ def run(
     seen_extended = False
     def frames_until_stopped():
         """Frames until -n/--timeout, then on Ctrl-C or SIGTERM those the kernel already
-        holds for us, so that stopping a sniffer behind a fast fleet loses none of them."""
+        holds for us, so that stopping a sniffer behind a fast fleet loses none of them.
+
+        The signal only sets a flag (raising from it could land between a read and its
+        use, and lose that frame), so reads wait at most STOP_POLL_S at a time."""
+        idle_since_s = time.monotonic()
         while not stop.requested:
-            try:
-                stop.waiting = True
-                msg = bus.recv(timeout=args.timeout)
-            except KeyboardInterrupt:
-                break
-            finally:
-                stop.waiting = False
+            wait_s = STOP_POLL_S
+            if args.timeout is not None:
+                left_s = args.timeout - (time.monotonic() - idle_since_s)
+                if left_s <= 0.0:
+                    return
+                wait_s = min(wait_s, left_s)
+            msg = bus.recv(timeout=wait_s)
             if msg is None:
-                return
+                continue
+            idle_since_s = time.monotonic()
             yield msg
         while (msg := bus.recv(timeout=0.0)) is not None:
             yield msg
@@ -184,7 +192,7 @@ def run(
 
 
 class _StopRequest:
-    """Ctrl-C or SIGTERM: interrupt a blocking read at once, or else end after this frame.
+    """Ctrl-C or SIGTERM: end the sniff after the frames already received.
 
     A sniffer started in the background of a non-interactive shell ignores SIGINT, so
     SIGTERM is how scripts stop it. Only the main thread may install handlers.
@@ -192,7 +200,6 @@ class _StopRequest:
 
     def __init__(self) -> None:
         self.requested = False
-        self.waiting = False
         self._previous: dict[int, object] = {}
 
     def install(self) -> None:
@@ -207,8 +214,6 @@ class _StopRequest:
 
     def _on_signal(self, signum: int, frame: object) -> None:
         self.requested = True
-        if self.waiting:
-            raise KeyboardInterrupt
 
 
 def main() -> None:
