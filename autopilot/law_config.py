@@ -14,8 +14,9 @@ import math
 
 from autopilot.control import inner_loops, path_following
 from autopilot.control.vehicle_model import VehicleModel
+from autopilot.coop import coordination
 from autopilot.coop.coordination import CoordinationParams
-from autopilot.coop.triggers import StateTrigger, TimeTrigger
+from autopilot.coop.triggers import StateTriggerParams, TimeTriggerParams
 from autopilot.params import ParamStore
 
 
@@ -41,17 +42,36 @@ def speed_reference_limits_m_s(p: ParamStore) -> tuple[float, float]:
 
 
 def coordination_params(p: ParamStore, u_L_per_s: float, path_length_m: float) -> CoordinationParams:
-    """The speed law's parameters for a path of ``path_length_m`` at formation speed u_L (1/s)."""
+    """The speed law's parameters for a path of ``path_length_m`` at formation speed u_L (1/s).
+
+    COOP_PAPER_LAW 1 gives eq. 11 as printed (tanh slope 1 on normalised gamma); 0 converts
+    COOP_K_ARC_PER_M, a slope on the disagreement in metres, to the slope on gamma for this
+    path, so that one value gives the same correction per metre on any path.
+    """
+    if p.get_int("COOP_PAPER_LAW"):
+        k_gamma = coordination.PAPER_K_GAMMA
+    else:
+        k_gamma = coordination.k_gamma_from_arc_length(p["COOP_K_ARC_PER_M"], path_length_m)
     return CoordinationParams.from_ratio(
-        u_L_per_s, p["COOP_KXI_RATIO"], k_gamma=p["COOP_K_GAMMA"],
+        u_L_per_s, p["COOP_KXI_RATIO"], k_gamma=k_gamma,
         use_mean=bool(p.get_int("COOP_USE_MEAN")), delay_compensation=bool(p.get_int("COOP_DELAY_COMP")))
 
 
-def time_trigger_template(p: ParamStore, path_length_m: float) -> TimeTrigger:
-    """Eq. 14's threshold for a path of ``path_length_m`` (start and guards set by the session)."""
-    return TimeTrigger(c1=p["ETC_C1"], c2=p["ETC_C2"], alpha_per_s=p["ETC_ALPHA"])
+def time_trigger_template(p: ParamStore, path_length_m: float) -> TimeTriggerParams:
+    """Eq. 14's threshold for a path of ``path_length_m``: c1, c2 from metres to gamma (/ L).
+    The session sets the start and the guards."""
+    L_m = _checked_path_length_m(path_length_m)
+    return TimeTriggerParams(c1=p["ETC_C1_M"] / L_m, c2=p["ETC_C2_M"] / L_m, alpha_per_s=p["ETC_ALPHA"])
 
 
-def state_trigger_template(p: ParamStore, path_length_m: float) -> StateTrigger:
-    """Eq. 15's constants for a path of ``path_length_m`` (sigma_i set from the neighbours)."""
-    return StateTrigger(theta_i=p["ETC_THETA"], sigma=p["ETC_SIGMA"], eps0=p["ETC_EPS0"])
+def state_trigger_template(p: ParamStore, path_length_m: float) -> StateTriggerParams:
+    """Eq. 15's constants for a path of ``path_length_m``: eps0 from m^2 to gamma^2 (/ L^2);
+    theta_i and sigma are ratios.  sigma_i is set from the neighbours by the session."""
+    L_m = _checked_path_length_m(path_length_m)
+    return StateTriggerParams(theta_i=p["ETC_THETA"], sigma=p["ETC_SIGMA"], eps0=p["ETC_EPS0_M2"] / L_m ** 2)
+
+
+def _checked_path_length_m(path_length_m: float) -> float:
+    if not (math.isfinite(path_length_m) and path_length_m > 0.0):
+        raise ValueError(f"path length must be a finite length > 0 m, got {path_length_m}")
+    return path_length_m

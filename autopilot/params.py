@@ -74,17 +74,23 @@ PARAMETERS: tuple[ParamDef, ...] = (
       "Neighbours in the coordination graph: bit k-1 set = vehicle k (1..24); 0 = the line "
       "graph of the paper's Fig. 6 (vehicles i-1 and i+1)", integer=True),
     P("COOP_KXI_RATIO", "", 0.5, 0.01, 0.95, "Coordination gain k_xi as a fraction of u_L (< 1 keeps the speed positive)"),
-    P("COOP_K_GAMMA", "", 200.0, 1.0, 1e5, "Slope of the tanh in the speed law (1 = the paper's law)"),
+    P("COOP_PAPER_LAW", "", 0, 0, 1,
+      "1: eq. 11 as printed, tanh of the normalised disagreement (slope 1, the gain shrinks as the "
+      "path grows); 0: slope COOP_K_ARC_PER_M on the disagreement in metres", integer=True),
+    P("COOP_K_ARC_PER_M", "1/m", 0.4, 1e-4, 100.0,
+      "Slope of the speed law's tanh on the arc-length disagreement (k_gamma / L), with COOP_PAPER_LAW 0"),
     P("COOP_USE_MEAN", "", 0, 0, 1, "1: mean over neighbours in the speed law (DSOR stack), 0: sum (paper)", integer=True),
     P("COOP_DELAY_COMP", "", 1, 0, 1, "1: compensate each received gamma for its age (sample time in the frame)", integer=True),
     P("ETC_CHECK_HZ", "Hz", 10, 1, 20, "Rate of the event-triggered communication check (after each control step)"),
     P("ETC_MIN_GAP_S", "s", 1.0, 0.0, 60.0, "Minimum time between two coordination broadcasts (modem airtime)"),
-    P("ETC_C1", "", 5e-3, 1e-6, 1.0, "Time trigger (eq. 14): floor c1 of eta(t) = c1 + c2 exp(-alpha t)"),
-    P("ETC_C2", "", 0.1, 0.0, 10.0, "Time trigger (eq. 14): decaying part c2 of eta(t)"),
+    P("ETC_C1_M", "m", 2.5, 1e-3, 500.0,
+      "Time trigger (eq. 14): floor c1 of eta(t) = c1 + c2 exp(-alpha t), as along-path error"),
+    P("ETC_C2_M", "m", 50.0, 0.0, 5000.0, "Time trigger (eq. 14): decaying part c2 of eta(t), as along-path error"),
     P("ETC_ALPHA", "1/s", 0.2, 0.0, 100.0, "Time trigger (eq. 14): decay rate alpha of eta(t)"),
-    P("ETC_THETA", "", 0.5, 1e-3, 0.999, "State trigger (eq. 15): theta_i"),
-    P("ETC_SIGMA", "", 0.25, 1e-6, 100.0, "State trigger (eq. 15): sigma"),
-    P("ETC_EPS0", "", 1e-6, 1e-12, 1.0, "State trigger (eq. 15): floor eps0 of the threshold on |e|^2"),
+    P("ETC_THETA", "", 0.5, 1e-3, 0.999, "State trigger (eq. 15): theta_i (an assumption, see the README)"),
+    P("ETC_SIGMA", "", 0.25, 1e-6, 100.0, "State trigger (eq. 15): sigma (an assumption, see the README)"),
+    P("ETC_EPS0_M2", "m2", 0.25, 1e-6, 1e4,
+      "State trigger (eq. 15): floor eps0 of the threshold on |e|^2, as squared along-path error"),
 )
 del P
 

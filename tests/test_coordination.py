@@ -8,11 +8,14 @@ from collections import deque
 import pytest
 
 from autopilot.coop.coordination import (
-    FUTURE_SAMPLE_TOLERANCE_S, CommGraph, Coordinator, CoordinationParams, NeighbourEstimator,
-    OwnEstimator, coordination_correction_per_s, disagreement, normalised_progress,
-    paper_fig6_graph, speed_reference_bounds_m_s, speed_reference_m_s,
+    FUTURE_SAMPLE_TOLERANCE_S, PAPER_K_GAMMA, CommGraph, Coordinator, CoordinationParams,
+    NeighbourEstimator, OwnEstimator, coordination_correction_per_s, disagreement,
+    k_gamma_from_arc_length, normalised_progress, paper_fig6_graph, speed_reference_bounds_m_s,
+    speed_reference_m_s,
 )
-from autopilot.coop.triggers import ContinuousTrigger, StateTrigger, TimeTrigger, trigger_for_mode
+from autopilot.coop.triggers import (
+    ContinuousTrigger, StateTrigger, StateTriggerParams, TimeTrigger, TimeTriggerParams, trigger_for_mode,
+)
 from messages.dialect import load
 
 mav = load()
@@ -26,7 +29,21 @@ PATH_LENGTHS_M = {1: 50.0, 2: 60.0, 3: 45.0}
 INITIAL_GAMMAS = {1: 0.0, 2: 0.08, 3: 0.2}
 # deliveries due within this of a step time happen at that step (step times are float sums)
 DELIVERY_TOLERANCE_S = 1e-9
-PARAMS = CoordinationParams(u_L_per_s=U_L_PER_S, k_xi_per_s=K_XI_PER_S, k_gamma=K_GAMMA)
+# The laws have no defaults: every test names what it runs.
+BASE = dict(u_L_per_s=U_L_PER_S, k_xi_per_s=K_XI_PER_S, k_gamma=K_GAMMA, use_mean=False,
+            delay_compensation=False)
+PARAMS = CoordinationParams(**BASE)
+# State-trigger constants in gamma^2 (sqrt(eps0) = 1e-3 is 5 cm on these 50 m paths).
+EQ15 = StateTriggerParams(theta_i=0.5, sigma=0.25, eps0=1e-6)
+NOW = {"start_time_s": 0.0, "min_inter_event_s": 0.0}
+
+
+def params(**kw):
+    return CoordinationParams(**{**BASE, **kw})
+
+
+def continuous():
+    return ContinuousTrigger(**NOW)
 
 
 def simulate_fleet(graph, params, make_trigger, duration_s, gammas=None, lengths=None,
@@ -153,9 +170,9 @@ def test_speed_law_without_neighbours_is_formation_speed():
 def test_speed_law_sum_and_mean_follow_eqs_9_to_11():
     gamma_i, est = 0.30, [0.28, 0.25]
     d_sum = (0.30 - 0.28) + (0.30 - 0.25)
-    p_sum = CoordinationParams(u_L_per_s=0.01, k_xi_per_s=0.004)
-    p_mean = CoordinationParams(u_L_per_s=0.01, k_xi_per_s=0.004, use_mean=True)
-    assert disagreement(gamma_i, est) == pytest.approx(d_sum)
+    p_sum = params(u_L_per_s=0.01, k_xi_per_s=0.004, k_gamma=PAPER_K_GAMMA)
+    p_mean = params(u_L_per_s=0.01, k_xi_per_s=0.004, k_gamma=PAPER_K_GAMMA, use_mean=True)
+    assert disagreement(gamma_i, est, use_mean=False) == pytest.approx(d_sum)
     assert disagreement(gamma_i, est, use_mean=True) == pytest.approx(d_sum / 2)
     assert coordination_correction_per_s(gamma_i, est, p_sum) == pytest.approx(-0.004 * math.tanh(d_sum))
     assert speed_reference_m_s(gamma_i, est, 50.0, p_mean) == pytest.approx(
@@ -176,17 +193,17 @@ def test_tanh_bound_keeps_speed_reference_positive_for_any_disagreement():
     gammas = [rng.uniform(-5, 5) * 10 ** rng.randint(-6, 9) for _ in range(2000)] + [1e300, -1e300]
     for g in gammas:
         for est in ([0.0], [0.0, 0.1], [-g, g, 0.5]):
-            for params in (PARAMS, CoordinationParams(u_L_per_s=U_L_PER_S, k_xi_per_s=0.999 * U_L_PER_S)):
-                u = speed_reference_m_s(g, est, L_m, params)
-                assert 0.0 < u <= L_m * (params.u_L_per_s + params.k_xi_per_s)
+            for p in (PARAMS, params(k_xi_per_s=0.999 * U_L_PER_S, k_gamma=PAPER_K_GAMMA)):
+                u = speed_reference_m_s(g, est, L_m, p)
+                assert 0.0 < u <= L_m * (p.u_L_per_s + p.k_xi_per_s)
 
 
 def test_gain_at_or_above_formation_speed_rejected_unless_allowed():
     with pytest.raises(ValueError, match="negative"):
-        CoordinationParams(u_L_per_s=0.01, k_xi_per_s=0.01)
+        params(u_L_per_s=0.01, k_xi_per_s=0.01)
     with pytest.raises(ValueError):
-        CoordinationParams(u_L_per_s=0.01, k_xi_per_s=0.02)
-    loose = CoordinationParams(u_L_per_s=0.01, k_xi_per_s=0.02, allow_nonpositive_speed=True)
+        params(u_L_per_s=0.01, k_xi_per_s=0.02)
+    loose = params(u_L_per_s=0.01, k_xi_per_s=0.02, allow_nonpositive_speed=True)
     # the flag really lifts the guarantee: a vehicle far ahead is told to back up
     assert speed_reference_m_s(1.0, [0.0], 50.0, loose) < 0.0
     assert speed_reference_bounds_m_s(50.0, loose)[0] < 0.0
@@ -201,12 +218,33 @@ def test_gain_at_or_above_formation_speed_rejected_unless_allowed():
 ])
 def test_bad_coordination_parameters_rejected(kwargs):
     with pytest.raises(ValueError):
-        CoordinationParams(**kwargs)
+        params(**kwargs)
 
 
 def test_gain_from_ratio_of_formation_speed():
-    p = CoordinationParams.from_ratio(0.01, 0.5, use_mean=True)
+    p = CoordinationParams.from_ratio(0.01, 0.5, k_gamma=K_GAMMA, use_mean=True, delay_compensation=False)
     assert p.k_xi_per_s == pytest.approx(0.005) and p.use_mean
+
+
+def test_the_laws_have_no_defaults_of_their_own():
+    """Every gain comes from the registry through law_config: leaving one out is an error."""
+    with pytest.raises(TypeError):
+        CoordinationParams(u_L_per_s=0.01, k_xi_per_s=0.005)  # type: ignore[call-arg]
+    with pytest.raises(TypeError):
+        NeighbourEstimator(U_L_PER_S)  # type: ignore[call-arg]
+    with pytest.raises(TypeError):
+        disagreement(0.3, [0.2])  # type: ignore[call-arg]
+
+
+def test_arc_length_gain_is_the_slope_on_metres_of_disagreement():
+    k_s_per_m = 0.4
+    for L_m in (231.4, 1019.9):
+        k_gamma = k_gamma_from_arc_length(k_s_per_m, L_m)
+        # 2 m of disagreement is 2 / L in gamma: the tanh sees 0.8 on any path
+        assert k_gamma * (2.0 / L_m) == pytest.approx(k_s_per_m * 2.0)
+    for bad in ((0.4, 0.0), (0.4, math.inf), (0.0, 100.0), (math.nan, 100.0)):
+        with pytest.raises(ValueError):
+            k_gamma_from_arc_length(*bad)
 
 
 # --- estimators ------------------------------------------------------------------------------
@@ -254,11 +292,11 @@ def test_neighbour_estimator_ignores_out_of_order_duplicate_future_and_bad(compe
 
 
 def test_coordinator_ignores_non_neighbours_and_bad_input_without_raising():
-    c = Coordinator(1, paper_fig6_graph(), PARAMS, ContinuousTrigger())
+    c = Coordinator(1, paper_fig6_graph(), PARAMS, continuous())
     assert not c.on_receive(3, 0.5, 1.0, 1.0)        # 3 is not a neighbour of 1 in the line
     assert not c.on_receive(1, 0.5, 1.0, 1.0)        # itself
     assert not c.on_receive("2", 0.5, 1.0, 1.0)
-    assert not Coordinator(2, paper_fig6_graph(), PARAMS, ContinuousTrigger()).on_receive(True, 0.5, 1.0, 1.0)
+    assert not Coordinator(2, paper_fig6_graph(), PARAMS, continuous()).on_receive(True, 0.5, 1.0, 1.0)
     assert not c.on_receive(2, float("nan"), 1.0, 1.0)
     assert c.neighbour_estimates(5.0) == {}
     assert c.on_receive(2, 0.5, 1.0, 1.0)
@@ -266,15 +304,15 @@ def test_coordinator_ignores_non_neighbours_and_bad_input_without_raising():
 
 
 def test_coordinator_update_rejects_bad_path_length():
-    c = Coordinator(1, paper_fig6_graph(), PARAMS, ContinuousTrigger())
+    c = Coordinator(1, paper_fig6_graph(), PARAMS, continuous())
     with pytest.raises(ValueError):
         c.update(0.0, 1.0, 0.0)
     with pytest.raises(ValueError):
-        Coordinator(4, paper_fig6_graph(), PARAMS, ContinuousTrigger())
+        Coordinator(4, paper_fig6_graph(), PARAMS, continuous())
 
 
 def test_coordinator_mark_sent_resets_own_estimator_to_broadcast_gamma():
-    c = Coordinator(2, paper_fig6_graph(), PARAMS, ContinuousTrigger())
+    c = Coordinator(2, paper_fig6_graph(), PARAMS, continuous())
     assert not c.wants_to_send(0.0)                  # nothing sampled yet
     with pytest.raises(RuntimeError):
         c.broadcast_state()
@@ -293,8 +331,8 @@ def test_delay_compensation_makes_neighbour_estimate_equal_senders_own_estimate(
     delay without it."""
     g = paper_fig6_graph()
     for compensate in (False, True):
-        p = CoordinationParams(u_L_per_s=U_L_PER_S, k_xi_per_s=K_XI_PER_S, delay_compensation=compensate)
-        sender, receiver = Coordinator(1, g, p, ContinuousTrigger()), Coordinator(2, g, p, ContinuousTrigger())
+        p = params(delay_compensation=compensate)
+        sender, receiver = Coordinator(1, g, p, continuous()), Coordinator(2, g, p, continuous())
         sender.update(10.0, 0.3 * 50.0, 50.0)
         gamma, t_sampled = sender.broadcast_state()
         sender.mark_sent(10.0)
@@ -310,9 +348,8 @@ def test_delay_compensation_makes_neighbour_estimate_equal_senders_own_estimate(
 
 @pytest.mark.parametrize("use_mean", [False, True])
 def test_consensus_converges_on_line_graph_with_continuous_exchange(use_mean):
-    params = CoordinationParams(u_L_per_s=U_L_PER_S, k_xi_per_s=K_XI_PER_S, k_gamma=K_GAMMA,
-                                use_mean=use_mean)
-    _, history, _ = simulate_fleet(paper_fig6_graph(), params, lambda i: ContinuousTrigger(), 400.0)
+    p = params(use_mean=use_mean)
+    _, history, _ = simulate_fleet(paper_fig6_graph(), p, lambda i: continuous(), 400.0)
     assert spread(history[0][1]) == pytest.approx(0.2)
     assert spread(history[-1][1]) < 1e-4
     for rate in rate_at_end(history).values():
@@ -320,8 +357,8 @@ def test_consensus_converges_on_line_graph_with_continuous_exchange(use_mean):
 
 
 def test_consensus_converges_with_the_papers_unit_tanh_slope():
-    params = CoordinationParams(u_L_per_s=U_L_PER_S, k_xi_per_s=K_XI_PER_S)  # k_gamma = 1
-    _, history, _ = simulate_fleet(paper_fig6_graph(), params, lambda i: ContinuousTrigger(), 1500.0)
+    p = params(k_gamma=PAPER_K_GAMMA)
+    _, history, _ = simulate_fleet(paper_fig6_graph(), p, lambda i: continuous(), 1500.0)
     assert spread(history[-1][1]) < 0.01 * spread(history[0][1])
     for rate in rate_at_end(history).values():
         assert rate == pytest.approx(U_L_PER_S, rel=1e-2)
@@ -331,7 +368,7 @@ def test_consensus_converges_on_five_vehicle_ring():
     ring = CommGraph.from_edges([(1, 2), (2, 3), (3, 4), (4, 5), (5, 1)])
     gammas = {1: 0.0, 2: 0.3, 3: 0.1, 4: 0.25, 5: 0.05}
     lengths = {i: 40.0 + 10.0 * i for i in ring.ids}
-    _, history, _ = simulate_fleet(ring, PARAMS, lambda i: ContinuousTrigger(), 400.0, gammas, lengths)
+    _, history, _ = simulate_fleet(ring, PARAMS, lambda i: continuous(), 400.0, gammas, lengths)
     assert spread(history[-1][1]) < 1e-4
 
 
@@ -339,10 +376,13 @@ def test_state_triggered_etc_converges_with_far_fewer_sends_than_continuous():
     graph = paper_fig6_graph()
 
     def state_trigger(i):
-        return trigger_for_mode(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, 0.0, n_neighbours=graph.degree(i))
+        return trigger_for_mode(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, 0.0, periodic_rate_hz=0.0,
+                                n_neighbours=graph.degree(i), min_inter_event_s=0.0,
+                                time_template=TimeTriggerParams(c1=1e-3, c2=0.02, alpha_per_s=0.2),
+                                state_template=EQ15)
 
     duration_s = 400.0
-    cont, cont_hist, _ = simulate_fleet(graph, PARAMS, lambda i: ContinuousTrigger(), duration_s)
+    cont, cont_hist, _ = simulate_fleet(graph, PARAMS, lambda i: continuous(), duration_s)
     etc, etc_hist, checks = simulate_fleet(graph, PARAMS, state_trigger, duration_s)
     continuous_sends = sum(c.sends for c in cont.values())
     etc_sends = sum(c.sends for c in etc.values())
@@ -358,7 +398,7 @@ def test_state_triggered_etc_converges_with_far_fewer_sends_than_continuous():
 def test_time_triggered_etc_converges_with_fewer_sends():
     graph = paper_fig6_graph()
     duration_s = 400.0
-    etc, hist, _ = simulate_fleet(graph, PARAMS, lambda i: TimeTrigger(c1=1e-3, c2=0.02), duration_s)
+    etc, hist, _ = simulate_fleet(graph, PARAMS, lambda i: TimeTrigger(params=TimeTriggerParams(c1=1e-3, c2=0.02, alpha_per_s=0.2), **NOW), duration_s)
     assert sum(c.sends for c in etc.values()) < 0.05 * continuous_sends(graph, duration_s)
     assert spread(hist[-1][1]) < 1e-3
 
@@ -371,9 +411,8 @@ def test_etc_with_delay_converges_at_formation_speed_only_with_compensation():
     duration_s, delay_s = 400.0, 1.5
     results = {}
     for compensate in (True, False):
-        params = CoordinationParams(u_L_per_s=U_L_PER_S, k_xi_per_s=K_XI_PER_S, k_gamma=K_GAMMA,
-                                    delay_compensation=compensate)
-        coords, hist, _ = simulate_fleet(graph, params, lambda i: StateTrigger(sigma_i=graph.degree(i)),
+        p = params(delay_compensation=compensate)
+        coords, hist, _ = simulate_fleet(graph, p, lambda i: StateTrigger(params=EQ15, sigma_i=graph.degree(i), **NOW),
                                          duration_s, delay_s=delay_s)
         results[compensate] = (sum(c.sends for c in coords.values()), hist)
     sends, hist = results[True]

@@ -6,14 +6,26 @@ import math
 import pytest
 
 from autopilot.coop.triggers import (
-    ContinuousTrigger, PeriodicTrigger, StateTrigger, TimeTrigger, Trigger, TriggerState,
-    trigger_for_mode,
+    LONE_VEHICLE_SIGMA_I, ContinuousTrigger, PeriodicTrigger, StateTrigger, StateTriggerParams,
+    TimeTrigger, TimeTriggerParams, Trigger, TriggerState, trigger_for_mode,
 )
 from messages.dialect import load
 
 mav = load()
 
 CHECK_DT_S = 0.05  # ETC check period of these tests
+# Thresholds of these tests, in gamma (the triggers' own unit; the registry's are in metres).
+ETA = TimeTriggerParams(c1=0.005, c2=0.1, alpha_per_s=0.2)
+EQ15 = StateTriggerParams(theta_i=0.5, sigma=0.25, eps0=1e-6)
+NOW = {"start_time_s": 0.0, "min_inter_event_s": 0.0}  # armed from t = 0, no inter-event guard
+
+
+def time_trigger(params=ETA, **kw):
+    return TimeTrigger(params=params, **{**NOW, **kw})
+
+
+def state_trigger(params=EQ15, sigma_i=1.0, **kw):
+    return StateTrigger(params=params, sigma_i=sigma_i, **{**NOW, **kw})
 
 
 def run_checks(trigger, duration_s, error_at=lambda t, last: 0.0, start_s=0.0):
@@ -35,13 +47,13 @@ def run_checks(trigger, duration_s, error_at=lambda t, last: 0.0, start_s=0.0):
 
 
 def test_continuous_sends_at_every_check():
-    sent_at, log = run_checks(ContinuousTrigger(), 2.0)
+    sent_at, log = run_checks(ContinuousTrigger(**NOW), 2.0)
     assert len(sent_at) == len(log) == 41
     assert all(h == 0.0 for _, h, _ in log)
 
 
 def test_periodic_sends_on_slots_from_the_start_time():
-    trigger = PeriodicTrigger(rate_hz=2.0, start_time_s=0.25)
+    trigger = PeriodicTrigger(rate_hz=2.0, start_time_s=0.25, min_inter_event_s=0.0)
     sent_at, log = run_checks(trigger, 10.0)
     expected = [0.25 + 0.5 * k for k in range(20)]
     assert sent_at == pytest.approx(expected, abs=1e-9)
@@ -49,7 +61,7 @@ def test_periodic_sends_on_slots_from_the_start_time():
 
 
 def test_periodic_with_unaligned_checks_sends_once_per_period_at_first_check_after_slot():
-    trigger = PeriodicTrigger(rate_hz=3.0, start_time_s=1.0)
+    trigger = PeriodicTrigger(rate_hz=3.0, start_time_s=1.0, min_inter_event_s=0.0)
     sent_at, _ = run_checks(trigger, 11.0)
     assert len(sent_at) == 31  # slots 1, 1 1/3, ..., 11 s
     for k, t in enumerate(sent_at):
@@ -58,7 +70,7 @@ def test_periodic_with_unaligned_checks_sends_once_per_period_at_first_check_aft
 
 
 def test_periodic_after_a_gap_sends_once_not_a_burst():
-    trigger = PeriodicTrigger(rate_hz=1.0)
+    trigger = PeriodicTrigger(rate_hz=1.0, **NOW)
     state = TriggerState(last_sent_s=2.0)
     assert trigger.next_slot_s(2.0) == pytest.approx(3.0)
     assert trigger.should_send(7.3, state)
@@ -70,7 +82,7 @@ def test_periodic_after_a_gap_sends_once_not_a_burst():
 
 
 def test_time_threshold_decays_as_eta():
-    trigger = TimeTrigger(c1=0.005, c2=0.1, alpha_per_s=0.2, start_time_s=20.0)
+    trigger = time_trigger(TimeTriggerParams(c1=0.005, c2=0.1, alpha_per_s=0.2), start_time_s=20.0)
     assert trigger.eta(20.0) == pytest.approx(0.105)
     assert trigger.eta(25.0) == pytest.approx(0.005 + 0.1 / math.e)
     values = [trigger.eta(20.0 + k) for k in range(100)]
@@ -84,7 +96,7 @@ def test_time_threshold_decays_as_eta():
 def test_time_trigger_fires_exactly_when_error_reaches_eta():
     """e_i grows at a constant drift after each send; each send happens at the first check
     at which |e_i| >= eta(t), and nowhere else."""
-    trigger = TimeTrigger(c1=0.002, c2=0.02, alpha_per_s=0.1)
+    trigger = time_trigger(TimeTriggerParams(c1=0.002, c2=0.02, alpha_per_s=0.1))
     drift_per_s = 0.001
 
     def error(t, last):
@@ -104,7 +116,7 @@ def test_time_trigger_fires_exactly_when_error_reaches_eta():
 
 
 def test_time_trigger_not_armed_before_start():
-    trigger = TimeTrigger(start_time_s=10.0)
+    trigger = time_trigger(start_time_s=10.0)
     never_sent = TriggerState()
     assert not trigger.should_send(9.99, never_sent) and trigger.value(9.99, never_sent) == -math.inf
     assert trigger.should_send(10.0, never_sent)
@@ -114,7 +126,7 @@ def test_time_trigger_not_armed_before_start():
 
 
 def test_state_trigger_value_is_eq_15():
-    trigger = StateTrigger(theta_i=0.6, sigma=0.25, sigma_i=2.0, eps0=1e-6)
+    trigger = state_trigger(StateTriggerParams(theta_i=0.6, sigma=0.25, eps0=1e-6), sigma_i=2.0)
     state = TriggerState(own_error=0.004, own_estimate=0.50, neighbour_estimates=(0.49, 0.53))
     threshold = 0.6 * 0.25 / 2.0 * ((0.50 - 0.49) ** 2 + (0.50 - 0.53) ** 2) + 1e-6
     assert trigger.threshold(state) == pytest.approx(threshold)
@@ -122,7 +134,7 @@ def test_state_trigger_value_is_eq_15():
 
 
 def test_state_trigger_fires_exactly_at_the_crossing():
-    trigger = StateTrigger(sigma_i=2.0)
+    trigger = state_trigger(sigma_i=2.0)
     base = TriggerState(own_estimate=0.5, neighbour_estimates=(0.49, 0.52), last_sent_s=0.0)
     threshold = trigger.threshold(base)
     at = math.sqrt(threshold)
@@ -133,7 +145,7 @@ def test_state_trigger_fires_exactly_at_the_crossing():
 
 
 def test_state_trigger_threshold_grows_with_disagreement_and_floors_at_eps0():
-    trigger = StateTrigger(eps0=4e-6)
+    trigger = state_trigger(StateTriggerParams(theta_i=0.5, sigma=0.25, eps0=4e-6))
     agreed = TriggerState(own_error=0.0015, own_estimate=0.3, neighbour_estimates=(0.3,))
     apart = TriggerState(own_error=0.0015, own_estimate=0.3, neighbour_estimates=(0.2,))
     assert trigger.threshold(agreed) == pytest.approx(4e-6)
@@ -146,7 +158,7 @@ def test_state_trigger_threshold_grows_with_disagreement_and_floors_at_eps0():
 
 
 @pytest.mark.parametrize("trigger", [
-    ContinuousTrigger(), PeriodicTrigger(rate_hz=0.5), TimeTrigger(), StateTrigger(),
+    ContinuousTrigger(**NOW), PeriodicTrigger(rate_hz=0.5, **NOW), time_trigger(), state_trigger(),
 ])
 def test_every_trigger_fires_first_time_and_not_before_start(trigger):
     never_sent = TriggerState()  # e_i = +inf: the neighbours know nothing yet
@@ -160,53 +172,67 @@ def _fields(trigger):
 
 
 def test_minimum_inter_event_time_spaces_broadcasts():
-    trigger = ContinuousTrigger(min_inter_event_s=0.3)
+    trigger = ContinuousTrigger(start_time_s=0.0, min_inter_event_s=0.3)
     sent_at, _ = run_checks(trigger, 3.0)
     gaps = [b - a for a, b in zip(sent_at, sent_at[1:])]
     assert all(g == pytest.approx(0.3) for g in gaps) and len(sent_at) == 11  # 0, 0.3, ..., 3 s
 
 
 def test_never_two_broadcasts_at_one_instant_and_never_on_nan():
-    assert not ContinuousTrigger().should_send(2.0, TriggerState(last_sent_s=2.0))
-    assert not StateTrigger().should_send(2.0, TriggerState(own_error=math.nan))
-    assert not TimeTrigger().should_send(2.0, TriggerState(own_error=math.nan))
+    assert not ContinuousTrigger(**NOW).should_send(2.0, TriggerState(last_sent_s=2.0))
+    assert not state_trigger().should_send(2.0, TriggerState(own_error=math.nan))
+    assert not time_trigger().should_send(2.0, TriggerState(own_error=math.nan))
 
 
 def test_base_trigger_has_no_function():
     with pytest.raises(NotImplementedError):
-        Trigger().value(0.0, TriggerState())
+        Trigger(**NOW).value(0.0, TriggerState())
 
 
 # --- parameters and modes -----------------------------------------------------------------------
 
 
+def _eta(**kw):
+    return TimeTriggerParams(**{**ETA.__dict__, **kw})
+
+
+def _eq15(**kw):
+    return StateTriggerParams(**{**EQ15.__dict__, **kw})
+
+
 @pytest.mark.parametrize("make", [
-    lambda: PeriodicTrigger(rate_hz=0.0), lambda: PeriodicTrigger(rate_hz=-1.0),
-    lambda: PeriodicTrigger(rate_hz=math.inf),
-    lambda: TimeTrigger(c1=0.0), lambda: TimeTrigger(c2=-0.1), lambda: TimeTrigger(alpha_per_s=-1.0),
-    lambda: TimeTrigger(c1=math.nan),
-    lambda: StateTrigger(theta_i=0.0), lambda: StateTrigger(theta_i=1.0), lambda: StateTrigger(sigma=0.0),
-    lambda: StateTrigger(sigma_i=0.0), lambda: StateTrigger(eps0=0.0), lambda: StateTrigger(eps0=True),
-    lambda: ContinuousTrigger(start_time_s=-1.0), lambda: ContinuousTrigger(min_inter_event_s=-0.1),
-    lambda: ContinuousTrigger(start_time_s=math.nan),
+    lambda: PeriodicTrigger(rate_hz=0.0, **NOW), lambda: PeriodicTrigger(rate_hz=-1.0, **NOW),
+    lambda: PeriodicTrigger(rate_hz=math.inf, **NOW),
+    lambda: _eta(c1=0.0), lambda: _eta(c2=-0.1), lambda: _eta(alpha_per_s=-1.0), lambda: _eta(c1=math.nan),
+    lambda: _eq15(theta_i=0.0), lambda: _eq15(theta_i=1.0), lambda: _eq15(sigma=0.0),
+    lambda: _eq15(eps0=0.0), lambda: _eq15(eps0=True), lambda: state_trigger(sigma_i=0.0),
+    lambda: time_trigger(params=EQ15), lambda: state_trigger(params=ETA),
+    lambda: ContinuousTrigger(start_time_s=-1.0, min_inter_event_s=0.0),
+    lambda: ContinuousTrigger(start_time_s=0.0, min_inter_event_s=-0.1),
+    lambda: ContinuousTrigger(start_time_s=math.nan, min_inter_event_s=0.0),
 ])
 def test_bad_trigger_parameters_rejected(make):
     with pytest.raises(ValueError):
         make()
 
 
+MODE_KW = dict(periodic_rate_hz=0.5, n_neighbours=2, min_inter_event_s=0.2, time_template=ETA,
+               state_template=EQ15)
+
+
 def test_trigger_for_mode_maps_each_comms_mode():
-    kw = dict(periodic_rate_hz=0.5, n_neighbours=2, min_inter_event_s=0.2)
+    kw = MODE_KW
     assert type(trigger_for_mode(mav.MEDUSA_COMMS_MODE_CONTINUOUS, 3.0, **kw)) is ContinuousTrigger
     periodic = trigger_for_mode(mav.MEDUSA_COMMS_MODE_PERIODIC, 3.0, **kw)
     assert isinstance(periodic, PeriodicTrigger) and periodic.period_s == 2.0
     timed = trigger_for_mode(mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED, 3.0,
-                             time_template=TimeTrigger(c1=0.01), **kw)
-    assert isinstance(timed, TimeTrigger) and timed.c1 == 0.01 and timed.start_time_s == 3.0
+                             **{**kw, "time_template": _eta(c1=0.01)})
+    assert isinstance(timed, TimeTrigger) and timed.params.c1 == 0.01 and timed.start_time_s == 3.0
     state = trigger_for_mode(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, 3.0, **kw)
-    assert isinstance(state, StateTrigger) and state.sigma_i == 2.0 and state.min_inter_event_s == 0.2
-    lone = trigger_for_mode(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, 0.0, n_neighbours=0)
-    assert lone.sigma_i == 1.0
+    assert isinstance(state, StateTrigger) and state.params == EQ15
+    assert state.sigma_i == 2.0 and state.min_inter_event_s == 0.2
+    lone = trigger_for_mode(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, 0.0, **{**kw, "n_neighbours": 0})
+    assert lone.sigma_i == LONE_VEHICLE_SIGMA_I
 
 
 @pytest.mark.parametrize("mode, kw", [
@@ -216,4 +242,4 @@ def test_trigger_for_mode_maps_each_comms_mode():
 ])
 def test_trigger_for_mode_rejects_unknown_mode_and_bad_rate(mode, kw):
     with pytest.raises(ValueError):
-        trigger_for_mode(mode, 0.0, **kw)
+        trigger_for_mode(mode, 0.0, **{**MODE_KW, **kw})

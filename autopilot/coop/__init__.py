@@ -4,19 +4,19 @@
 """
 
 from autopilot.coop.coordination import (
-    CommGraph, Coordinator, CoordinationParams, NeighbourEstimator, OwnEstimator,
-    coordination_correction_per_s, disagreement, normalised_progress, paper_fig6_graph,
-    speed_reference_bounds_m_s, speed_reference_m_s,
+    PAPER_K_GAMMA, CommGraph, Coordinator, CoordinationParams, NeighbourEstimator, OwnEstimator,
+    coordination_correction_per_s, disagreement, k_gamma_from_arc_length, normalised_progress,
+    paper_fig6_graph, speed_reference_bounds_m_s, speed_reference_m_s,
 )
 from autopilot.coop.triggers import (
-    ContinuousTrigger, PeriodicTrigger, StateTrigger, TimeTrigger, Trigger, TriggerState,
-    trigger_for_mode,
+    ContinuousTrigger, PeriodicTrigger, StateTrigger, StateTriggerParams, TimeTrigger,
+    TimeTriggerParams, Trigger, TriggerState, trigger_for_mode,
 )
 
 __all__ = [
-    "CommGraph", "Coordinator", "CoordinationParams", "NeighbourEstimator", "OwnEstimator",
-    "coordination_correction_per_s", "disagreement", "normalised_progress", "paper_fig6_graph",
-    "speed_reference_bounds_m_s", "speed_reference_m_s",
-    "ContinuousTrigger", "PeriodicTrigger", "StateTrigger", "TimeTrigger", "Trigger",
-    "TriggerState", "trigger_for_mode",
+    "PAPER_K_GAMMA", "CommGraph", "Coordinator", "CoordinationParams", "NeighbourEstimator",
+    "OwnEstimator", "coordination_correction_per_s", "disagreement", "k_gamma_from_arc_length",
+    "normalised_progress", "paper_fig6_graph", "speed_reference_bounds_m_s", "speed_reference_m_s",
+    "ContinuousTrigger", "PeriodicTrigger", "StateTrigger", "StateTriggerParams", "TimeTrigger",
+    "TimeTriggerParams", "Trigger", "TriggerState", "trigger_for_mode",
 ]

@@ -9,7 +9,8 @@ in that broadcast (:meth:`Coordinator.broadcast_state`, i.e. MEDUSA_COORD_STATE'
 time_boot_ms).  Called at the control-loop rate (update) and at the ETC check rate (send).
 Parameters: :class:`CoordinationParams` (u_L_per_s, k_xi_per_s, k_gamma, use_mean,
 delay_compensation, allow_nonpositive_speed), the :class:`CommGraph` and a trigger from
-:mod:`autopilot.coop.triggers`.
+:mod:`autopilot.coop.triggers`.  None has a default here: `autopilot.law_config` builds them
+from the registry (COOP_*), where the defaults live.
 
 Laws (superscripts [i] of the paper written as suffixes):
 
@@ -20,21 +21,26 @@ Laws (superscripts [i] of the paper written as suffixes):
     d/dt gammahat_i  = u_L,  gammahat_i(t_k)  = gamma_i(t_k)              (eq. 13)
     e_i = gammahat_i - gamma_i
 
-Decisions and extensions, each a parameter whose default is the paper's law:
+Decisions and extensions (each a parameter; the registry says which is on by default):
 
+* ``k_gamma``: slope of the tanh on the normalised disagreement.  Eq. 11 as printed has none
+  (:data:`PAPER_K_GAMMA` = 1).  gamma is normalised, so a fleet's disagreement is a small
+  fraction (5 m on a 500 m path is 0.01), the paper's tanh then sits deep in its linear
+  range, and its effective gain in m/s per metre of disagreement, k_xi / L, shrinks as the
+  path grows: the same formation converges four times more slowly on a path four times as
+  long.  The arc-length form instead fixes the slope on the disagreement in metres,
+  L_i D_i: tanh(k_s L_i D_i), i.e. k_gamma = k_s L_i (:func:`k_gamma_from_arc_length`), so
+  that one k_s (1/m) gives the same correction for the same distance on any path.  k_xi is
+  already a fraction of u_L, so L_i k_xi is a fraction of the cruise speed on any path.
 * ``use_mean``: D_i is the mean over neighbours instead of the sum (as DSOR's stack does);
   the consensus still converges, the tanh's argument divided by the number of neighbours.
-* ``k_gamma`` (default 1, the paper): slope of the tanh.  gamma is normalised, so a fleet's
-  disagreement is a small fraction (5 m on a 500 m path is 0.01) and the paper's tanh is
-  then in its linear range with a small effective gain; k_gamma > 1 steepens it without
-  touching the bound below.
 * Positivity bound: |tanh| <= 1, so u_i >= L_i (u_L - k_xi) > 0 whenever k_xi < u_L, for any
   disagreement (even when tanh rounds to exactly 1.0).  :class:`CoordinationParams` therefore
   rejects k_xi >= u_L with ValueError unless ``allow_nonpositive_speed=True`` is given
   explicitly (for experiments); nothing is clamped.  Note: with normalised gamma both are in
   1/s, so DSOR's k_xi = 1 does not carry over (0.5 m/s on a 100 m path is u_L = 0.005 1/s);
   set k_xi as a fraction of u_L.
-* ``delay_compensation`` (default off, the paper assumes no delay): on reception the
+* ``delay_compensation`` (off is the paper's law, which assumes no delay): on reception the
   neighbour estimate is reset to gamma_j + u_L (t_now - t_sampled), t_sampled being the time
   carried in the message, instead of gamma_j.  With it, gammahat_ij(t) = gammahat_j(t) for
   any delivery delay, which is the property (e_ij = e_j) the paper derives for no delay.
@@ -65,6 +71,8 @@ FUTURE_SAMPLE_TOLERANCE_S = 1e-3
 #: The paper's Fig. 6 network (our reading of it: a line, vehicle 2 in the middle).
 PAPER_FIG6_IDS: tuple[int, ...] = (1, 2, 3)
 PAPER_FIG6_EDGES: tuple[tuple[int, int], ...] = ((1, 2), (2, 3))
+#: Eq. 11 as printed: the tanh of the normalised disagreement itself.
+PAPER_K_GAMMA = 1.0
 
 
 def normalised_progress(s_m: float, L_m: float) -> float:
@@ -74,6 +82,16 @@ def normalised_progress(s_m: float, L_m: float) -> float:
     if not math.isfinite(s_m):
         raise ValueError(f"arc length must be finite, got {s_m}")
     return s_m / L_m
+
+
+def k_gamma_from_arc_length(k_s_per_m: float, L_m: float) -> float:
+    """The tanh slope on normalised gamma equal to the slope k_s_per_m (1/m) on the
+    disagreement in metres: k_gamma D = k_s (L D).  ValueError for a bad input."""
+    if not (math.isfinite(L_m) and L_m > 0.0):
+        raise ValueError(f"path length must be a finite length > 0 m, got {L_m}")
+    if not (math.isfinite(k_s_per_m) and k_s_per_m > 0.0):
+        raise ValueError(f"arc-length gain must be a finite number > 0 1/m, got {k_s_per_m}")
+    return k_s_per_m * L_m
 
 
 # --- communication graph -----------------------------------------------------------------
@@ -183,20 +201,24 @@ def paper_fig6_graph() -> CommGraph:
 # --- parameters and the speed law -------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CoordinationParams:
     """Parameters of the coordination law (see the module docstring for each decision).
 
     u_L_per_s: formation speed, the desired rate of gamma, 1/s (> 0).
     k_xi_per_s: coordination gain, 1/s (> 0, and < u_L_per_s unless allow_nonpositive_speed).
-    k_gamma: slope of the tanh, dimensionless (> 0; 1 is the paper's law).
+    k_gamma: slope of the tanh on normalised gamma, dimensionless (> 0; PAPER_K_GAMMA is
+      eq. 11 as printed, k_gamma_from_arc_length gives the arc-length form).
+    use_mean, delay_compensation: the extensions of the module docstring.
+    allow_nonpositive_speed: lifts the k_xi < u_L guard, for experiments only (off unless
+      asked for: it is a safety opt-out, not a tuning parameter).
     """
 
     u_L_per_s: float
     k_xi_per_s: float
-    k_gamma: float = 1.0
-    use_mean: bool = False
-    delay_compensation: bool = False
+    k_gamma: float
+    use_mean: bool
+    delay_compensation: bool
     allow_nonpositive_speed: bool = False
 
     def __post_init__(self) -> None:
@@ -216,7 +238,7 @@ class CoordinationParams:
         return cls(u_L_per_s=u_L_per_s, k_xi_per_s=k_xi_ratio * u_L_per_s, **kwargs)  # type: ignore[arg-type]
 
 
-def disagreement(gamma_i: float, neighbour_estimates: Sequence[float], use_mean: bool = False) -> float:
+def disagreement(gamma_i: float, neighbour_estimates: Sequence[float], use_mean: bool) -> float:
     """D_i = sum (or mean) over neighbours of gamma_i - gammahat_ij; 0 with no neighbours."""
     if not neighbour_estimates:
         return 0.0
@@ -275,7 +297,7 @@ class OwnEstimator:
 class NeighbourEstimator:
     """gammahat_ij of eq. 12: integrates at u_L, reset on each reception of gamma_j."""
 
-    def __init__(self, u_L_per_s: float, delay_compensation: bool = False) -> None:
+    def __init__(self, u_L_per_s: float, delay_compensation: bool) -> None:
         self.u_L_per_s = u_L_per_s
         self.delay_compensation = delay_compensation
         self._gamma_ref: float | None = None
@@ -404,7 +426,8 @@ class Coordinator:
 
 
 __all__ = [
-    "FUTURE_SAMPLE_TOLERANCE_S", "PAPER_FIG6_IDS", "PAPER_FIG6_EDGES", "normalised_progress",
+    "FUTURE_SAMPLE_TOLERANCE_S", "PAPER_FIG6_IDS", "PAPER_FIG6_EDGES", "PAPER_K_GAMMA",
+    "normalised_progress", "k_gamma_from_arc_length",
     "CommGraph", "paper_fig6_graph", "CoordinationParams", "disagreement",
     "coordination_correction_per_s", "speed_reference_m_s", "speed_reference_bounds_m_s",
     "OwnEstimator", "NeighbourEstimator", "Coordinator",

@@ -9,7 +9,11 @@ rate.  Triggers are frozen dataclasses and keep no state: the caller records its
 in ``TriggerState.last_sent_s``.
 Parameters: every trigger has ``start_time_s`` (the cooperative start, simulated s) and
 ``min_inter_event_s`` (for example the acoustic modem's airtime, so that the network is not
-flooded and no Zeno behaviour can occur); the rest are per trigger, below.
+flooded and no Zeno behaviour can occur); the rest are per trigger, below.  None has a
+default here: the values come from the parameter registry (`autopilot.params`, ETC_*)
+through `autopilot.law_config`, which also converts them from the metres (m, m^2) they
+are declared in to the normalised gamma the triggers compare (divided by the vehicle's
+path length L, or by L^2), so that one threshold means the same distance on any path.
 
 Common rule (the paper's "vehicle i sends whenever h >= 0"): ``should_send`` is True exactly
 when t_s >= start_time_s, at least min_inter_event_s has passed since the last broadcast
@@ -19,23 +23,26 @@ when t_s >= start_time_s, at least min_inter_event_s has passed since the last b
 * :class:`ContinuousTrigger` (ideal baseline): h = 0, a broadcast at every check.
 * :class:`PeriodicTrigger` (rate_hz): h = t - next slot, slots at start + k / rate_hz; a check
   that passes a slot not yet served sends once (late checks do not send a burst).
-* :class:`TimeTrigger` (eq. 14): h = |e_i| - eta(t), eta(t) = c1 + c2 exp(-alpha (t - start)).
-  Defaults are Hung et al. 2020's eta = 0.1 exp(-0.2 t) + 5e-3 (facts.md).  c1 > 0 is
+* :class:`TimeTrigger` (eq. 14): h = |e_i| - eta(t), eta(t) = c1 + c2 exp(-alpha (t - start)),
+  c1 and c2 in gamma.  The registry's defaults are Hung et al. 2020's eta = 0.1 exp(-0.2 t)
+  + 5e-3 (facts.md) read on the demo's 494 m paths, i.e. 50 m and 2.5 m.  c1 > 0 is
   required: a threshold decaying to zero ends in continuous sending.
 * :class:`StateTrigger` (eq. 15): h = e_i^2 - (theta_i sigma / sigma_i sum_j a_ij
   (gammahat_i - gammahat_ij)^2 + eps0), the sum over the neighbours heard from (a_ij = 1 for
-  them, 0 for the others).  The paper leaves sigma, sigma_i and theta_i to Hung et al. 2019;
-  our defaults follow the decentralised consensus rule of Dimarogonas, Frazzoli and Johansson
-  (2012), |e_i|^2 <= s_i a (1 - a |N_i|) / |N_i| sum_j (xhat_i - xhat_j)^2 with 0 < a < 1/|N_i|
-  and s_i in (0, 1): its largest threshold, at a = 1/(2 |N_i|), is s_i / (4 |N_i|).  Hence
-  sigma = 1/4, sigma_i = |N_i| (the number of neighbours, set by :func:`trigger_for_mode`) and
-  theta_i = s_i = 0.5.  eps0 > 0 (gamma^2) is the floor that keeps events apart near
-  consensus: sqrt(eps0) = 1e-3 is 0.5 m of along-path error on a 500 m path.
+  them, 0 for the others); eps0 in gamma^2, theta_i, sigma and sigma_i dimensionless (a
+  ratio of two squared disagreements).  The paper leaves sigma, sigma_i and theta_i to Hung
+  et al. 2019, which we do not have; the registry's values follow the decentralised
+  consensus rule of Dimarogonas, Frazzoli and Johansson (2012), |e_i|^2 <= s_i a (1 - a
+  |N_i|) / |N_i| sum_j (xhat_i - xhat_j)^2 with 0 < a < 1/|N_i| and s_i in (0, 1): its
+  largest threshold, at a = 1/(2 |N_i|), is s_i / (4 |N_i|).  Hence sigma = 1/4, sigma_i =
+  |N_i| (the number of neighbours, set by :func:`trigger_for_mode`) and theta_i = s_i = 0.5.
+  eps0 > 0 is the floor that keeps events apart near consensus (declared in m^2: 0.25 m^2
+  is 0.5 m of along-path error).  `python -m sitl.compare_comms --sensitivity` measures how
+  much the choice of theta_i and eps0 matters.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -49,15 +56,8 @@ PERIODIC_SLOT_TOLERANCE_FRACTION = 1e-6
 #: Times closer than this count as equal in the inter-event guard, so that a check grid that
 #: divides min_inter_event_s is not pushed a tick late by float rounding.
 TIME_TOLERANCE_S = 1e-9
-#: Hung et al. 2020 (MPC-CPF) threshold eta = 0.1 exp(-0.2 t) + 5e-3.
-DEFAULT_ETA_FLOOR = 5e-3
-DEFAULT_ETA_DECAYING = 0.1
-DEFAULT_ETA_ALPHA_PER_S = 0.2
-#: State-dependent trigger defaults (see the module docstring for where they come from).
-DEFAULT_THETA_I = 0.5
-DEFAULT_SIGMA = 0.25
-DEFAULT_SIGMA_I = 1.0
-DEFAULT_EPS0 = 1e-6
+#: sigma_i of a vehicle with no neighbour: its sum in eq. 15 is empty, any positive value will do.
+LONE_VEHICLE_SIGMA_I = 1.0
 
 
 def _check(owner: str, name: str, value: object, *, low: float = 0.0, low_open: bool = False,
@@ -90,8 +90,8 @@ class TriggerState:
 class Trigger:
     """Common interface: ``value`` (h) and ``should_send`` (h >= 0 and the guards)."""
 
-    start_time_s: float = 0.0
-    min_inter_event_s: float = 0.0
+    start_time_s: float
+    min_inter_event_s: float
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
@@ -147,23 +147,50 @@ class PeriodicTrigger(Trigger):
 
 
 @dataclass(frozen=True, kw_only=True)
-class TimeTrigger(Trigger):
-    """Eq. 14: h = |e_i| - eta(t), eta(t) = c1 + c2 exp(-alpha (t - start)); c1, c2 in gamma."""
+class TimeTriggerParams:
+    """Eq. 14's constants: eta(t) = c1 + c2 exp(-alpha (t - start)); c1 (> 0) and c2 in gamma."""
 
-    c1: float = DEFAULT_ETA_FLOOR
-    c2: float = DEFAULT_ETA_DECAYING
-    alpha_per_s: float = DEFAULT_ETA_ALPHA_PER_S
+    c1: float
+    c2: float
+    alpha_per_s: float
 
     def __post_init__(self) -> None:
-        super().__post_init__()
         owner = type(self).__name__
         _check(owner, "c1", self.c1, low_open=True)
         _check(owner, "c2", self.c2)
         _check(owner, "alpha_per_s", self.alpha_per_s)
 
+
+@dataclass(frozen=True, kw_only=True)
+class StateTriggerParams:
+    """Eq. 15's constants shared by the fleet: theta_i in (0, 1), sigma > 0, eps0 > 0 (gamma^2)."""
+
+    theta_i: float
+    sigma: float
+    eps0: float
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        _check(owner, "theta_i", self.theta_i, low_open=True, high=1.0, high_open=True)
+        _check(owner, "sigma", self.sigma, low_open=True)
+        _check(owner, "eps0", self.eps0, low_open=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimeTrigger(Trigger):
+    """Eq. 14: h = |e_i| - eta(t), eta(t) = c1 + c2 exp(-alpha (t - start))."""
+
+    params: TimeTriggerParams
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not isinstance(self.params, TimeTriggerParams):
+            raise ValueError(f"TimeTrigger.params must be TimeTriggerParams, got {self.params!r}")
+
     def eta(self, t_s: float) -> float:
-        """The threshold at t_s (t measured from the cooperative start)."""
-        return self.c1 + self.c2 * math.exp(-self.alpha_per_s * (t_s - self.start_time_s))
+        """The threshold at t_s (t measured from the cooperative start), gamma."""
+        p = self.params
+        return p.c1 + p.c2 * math.exp(-p.alpha_per_s * (t_s - self.start_time_s))
 
     def value(self, t_s: float, state: TriggerState) -> float:
         if t_s < self.start_time_s:
@@ -175,40 +202,38 @@ class TimeTrigger(Trigger):
 class StateTrigger(Trigger):
     """Eq. 15: h = e_i^2 - (theta_i sigma / sigma_i sum_j (gammahat_i - gammahat_ij)^2 + eps0)."""
 
-    theta_i: float = DEFAULT_THETA_I
-    sigma: float = DEFAULT_SIGMA
-    sigma_i: float = DEFAULT_SIGMA_I
-    eps0: float = DEFAULT_EPS0
+    params: StateTriggerParams
+    sigma_i: float
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        owner = type(self).__name__
-        _check(owner, "theta_i", self.theta_i, low_open=True, high=1.0, high_open=True)
-        _check(owner, "sigma", self.sigma, low_open=True)
-        _check(owner, "sigma_i", self.sigma_i, low_open=True)
-        _check(owner, "eps0", self.eps0, low_open=True)
+        if not isinstance(self.params, StateTriggerParams):
+            raise ValueError(f"StateTrigger.params must be StateTriggerParams, got {self.params!r}")
+        _check(type(self).__name__, "sigma_i", self.sigma_i, low_open=True)
 
     def threshold(self, state: TriggerState) -> float:
         """theta_i sigma / sigma_i sum_j (gammahat_i - gammahat_ij)^2 + eps0 (gamma^2)."""
+        p = self.params
         if state.own_estimate is None:
-            return self.eps0  # never sent: gammahat_i does not exist yet (and e_i = inf)
+            return p.eps0  # never sent: gammahat_i does not exist yet (and e_i = inf)
         spread = sum((state.own_estimate - g) ** 2 for g in state.neighbour_estimates)
-        return self.theta_i * self.sigma / self.sigma_i * spread + self.eps0
+        return p.theta_i * p.sigma / self.sigma_i * spread + p.eps0
 
     def value(self, t_s: float, state: TriggerState) -> float:
         return state.own_error ** 2 - self.threshold(state)
 
 
-def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float = 0.0,
-                     n_neighbours: int = 1, min_inter_event_s: float = 0.0,
-                     time_template: TimeTrigger | None = None,
-                     state_template: StateTrigger | None = None) -> Trigger:
+def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float, n_neighbours: int,
+                     min_inter_event_s: float, time_template: TimeTriggerParams,
+                     state_template: StateTriggerParams) -> Trigger:
     """The trigger of a MEDUSA_COMMS_MODE (param3 of MAV_CMD_MEDUSA_COOP_START).
 
-    The templates give the time- and state-dependent parameters (defaults if None); the
-    start time and minimum inter-event time are set here, and the state trigger's sigma_i
-    is set to the number of neighbours (1 for a vehicle without neighbours, whose sum is
-    empty anyway).  ValueError for an unknown mode or a bad parameter (e.g. rate 0 Hz).
+    The templates give the time- and state-dependent parameters (built from the registry
+    by `autopilot.law_config`); the start time and minimum inter-event time are set here,
+    and the state trigger's sigma_i is set to the number of neighbours (LONE_VEHICLE_SIGMA_I
+    for a vehicle without neighbours, whose sum is empty anyway).  periodic_rate_hz is read
+    by the periodic mode only.  ValueError for an unknown mode or a bad parameter (e.g.
+    rate 0 Hz).
     """
     common = {"start_time_s": start_time_s, "min_inter_event_s": min_inter_event_s}
     if mode == mav.MEDUSA_COMMS_MODE_CONTINUOUS:
@@ -216,16 +241,17 @@ def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float 
     if mode == mav.MEDUSA_COMMS_MODE_PERIODIC:
         return PeriodicTrigger(rate_hz=periodic_rate_hz, **common)
     if mode == mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED:
-        return dataclasses.replace(time_template or TimeTrigger(), **common)
+        return TimeTrigger(params=time_template, **common)
     if mode == mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED:
         if isinstance(n_neighbours, bool) or not isinstance(n_neighbours, int) or n_neighbours < 0:
             raise ValueError(f"n_neighbours must be an integer >= 0, got {n_neighbours!r}")
-        return dataclasses.replace(state_template or StateTrigger(), sigma_i=float(max(n_neighbours, 1)),
-                                   **common)
+        sigma_i = float(n_neighbours) if n_neighbours else LONE_VEHICLE_SIGMA_I
+        return StateTrigger(params=state_template, sigma_i=sigma_i, **common)
     raise ValueError(f"unknown MEDUSA_COMMS_MODE {mode!r}")
 
 
 __all__ = [
-    "PERIODIC_SLOT_TOLERANCE_FRACTION", "TIME_TOLERANCE_S", "TriggerState", "Trigger", "ContinuousTrigger",
-    "PeriodicTrigger", "TimeTrigger", "StateTrigger", "trigger_for_mode",
+    "PERIODIC_SLOT_TOLERANCE_FRACTION", "TIME_TOLERANCE_S", "LONE_VEHICLE_SIGMA_I", "TriggerState", "Trigger", "ContinuousTrigger",
+    "PeriodicTrigger", "TimeTriggerParams", "StateTriggerParams", "TimeTrigger", "StateTrigger",
+    "trigger_for_mode",
 ]
