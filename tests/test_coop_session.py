@@ -82,3 +82,29 @@ def test_every_step_is_logged_and_sent_rows_have_non_negative_trigger():
     sent = [r for r in rows if r["sent"] == "1"]
     assert len(sent) == len(link.take_outbox()) >= 2
     assert all(float(r["trigger_h"]) >= 0 for r in sent)
+
+
+SHORT_PATH_M, LONG_PATH_M = 231.4, 1019.9   # the demo's lawnmower with 2 and with 8 legs
+NEIGHBOUR_AHEAD_M = 1.5
+
+
+def speed_behind_a_neighbour_m_s(path_length_m, **params):
+    """Vehicle 2, at the start of its path, hears vehicle 3 NEIGHBOUR_AHEAD_M metres ahead."""
+    store = ParamStore(None, {"SYSID_THISMAV": 2, **params})
+    cmd = CoopCommand(START_S, CRUISE_M_S / path_length_m, mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, 0.0)
+    s = CoopSession(2, store, cmd, path_length_m, CRUISE_M_S, AcousticLink(2))
+    s.step(START_S, 0.0)
+    frame = AcousticLink(3).send_coord_state(NEIGHBOUR_AHEAD_M / path_length_m, round(START_S * US_PER_S))
+    s.on_sample(AcousticLink(2).receive(ls.ModemRx(round((START_S + 0.5) * US_PER_S), frame)))
+    assert s.received == 1
+    return s.step(START_S + 1.0, 0.0)
+
+
+def test_one_gain_asks_the_same_speed_for_the_same_metres_on_short_and_long_paths():
+    short, long = speed_behind_a_neighbour_m_s(SHORT_PATH_M), speed_behind_a_neighbour_m_s(LONG_PATH_M)
+    assert short == pytest.approx(long, rel=1e-6)  # gamma travels as a float32
+    assert short > 1.2 * CRUISE_M_S  # 2 m behind (1.5 m plus what the neighbour made since): a real push
+    # eq. 11 as printed reads the same metres as a smaller disagreement on the longer path
+    paper_short = speed_behind_a_neighbour_m_s(SHORT_PATH_M, COOP_PAPER_LAW=1)
+    paper_long = speed_behind_a_neighbour_m_s(LONG_PATH_M, COOP_PAPER_LAW=1)
+    assert CRUISE_M_S < paper_long < paper_short < short
