@@ -136,14 +136,16 @@ def _run_one(job: tuple[Scenario, Path]) -> dict:
 def run_all(runs: list[tuple[str, Scenario]], out: Path, jobs: int) -> list[dict]:
     """Run every scenario, jobs at a time, each in a worker process; reports in run order.
     RuntimeError, ValueError or OSError from a run propagates (the others are waited for)."""
-    for name, _ in runs:
-        print(f"compare_comms: queued {name}", file=sys.stderr, flush=True)
     work = [(sc, out / name) for name, sc in runs]
-    if jobs == 1:
-        return [_run_one(w) for w in work]
     # spawn: a worker starts clean instead of inheriting this process's state
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return list(pool.map(_run_one, work))
+        futures = []
+        for (name, _), job in zip(runs, work):
+            future = pool.submit(_run_one, job)
+            future.add_done_callback(lambda f, name=name: print(
+                f"compare_comms: {name} {'failed' if f.exception() else 'done'}", file=sys.stderr, flush=True))
+            futures.append(future)
+        return [f.result() for f in futures]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,8 +35,8 @@ def run(tmp_path_factory, name, comms, legs=LEGS, **overrides):
     return sc, run_fleet(sc, out, quiet=True), out
 
 
-# The performance claim is about the default scenario (the demo's four 100 m legs): the
-# triggers' thresholds are on gamma, so in metres they scale with the path length.
+# The performance claim is about the default scenario (the demo's four 100 m legs), the
+# mission the README's figures and the parameters' defaults were chosen on.
 @pytest.fixture(scope="module")
 def state_run(tmp_path_factory):
     return run(tmp_path_factory, "state", "state", legs=None)
