@@ -166,7 +166,8 @@ def test_same_time_trigger_threshold_in_metres_on_2_and_8_legs():
     for t_s in (0.0, 3.0, 10.0, 60.0, 600.0):
         eta_m = {L_m: trig.eta(t_s) * L_m for L_m, trig in triggers.items()}
         assert eta_m[SHORT_M] == pytest.approx(eta_m[LONG_M], rel=1e-12)
-        assert eta_m[SHORT_M] == pytest.approx(store["ETC_C1_M"] + store["ETC_C2_M"] * math.exp(-store["ETC_ALPHA"] * t_s))
+        declared_m = store["ETC_C1_M"] + store["ETC_C2_M"] * math.exp(-store["ETC_ALPHA"] * t_s)
+        assert eta_m[SHORT_M] == pytest.approx(declared_m)
     # the floor: an error of 0.99 c1 metres never fires, 1.01 c1 metres always does
     late_s = 1e4
     for L_m, trig in triggers.items():

@@ -398,7 +398,8 @@ def test_state_triggered_etc_converges_with_far_fewer_sends_than_continuous():
 def test_time_triggered_etc_converges_with_fewer_sends():
     graph = paper_fig6_graph()
     duration_s = 400.0
-    etc, hist, _ = simulate_fleet(graph, PARAMS, lambda i: TimeTrigger(params=TimeTriggerParams(c1=1e-3, c2=0.02, alpha_per_s=0.2), **NOW), duration_s)
+    eta = TimeTriggerParams(c1=1e-3, c2=0.02, alpha_per_s=0.2)
+    etc, hist, _ = simulate_fleet(graph, PARAMS, lambda i: TimeTrigger(params=eta, **NOW), duration_s)
     assert sum(c.sends for c in etc.values()) < 0.05 * continuous_sends(graph, duration_s)
     assert spread(hist[-1][1]) < 1e-3
 

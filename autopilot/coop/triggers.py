@@ -251,7 +251,7 @@ def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float,
 
 
 __all__ = [
-    "PERIODIC_SLOT_TOLERANCE_FRACTION", "TIME_TOLERANCE_S", "LONE_VEHICLE_SIGMA_I", "TriggerState", "Trigger", "ContinuousTrigger",
-    "PeriodicTrigger", "TimeTriggerParams", "StateTriggerParams", "TimeTrigger", "StateTrigger",
+    "PERIODIC_SLOT_TOLERANCE_FRACTION", "TIME_TOLERANCE_S", "LONE_VEHICLE_SIGMA_I", "TriggerState", "Trigger",
+    "ContinuousTrigger", "PeriodicTrigger", "TimeTriggerParams", "StateTriggerParams", "TimeTrigger", "StateTrigger",
     "trigger_for_mode",
 ]
