@@ -30,8 +30,8 @@ its first point as seen from the centre.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 #: Pieces (and overlaps of fillets on a leg) shorter than this count as zero length, m.
 NEGLIGIBLE_LENGTH_M = 1e-6

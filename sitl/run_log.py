@@ -113,7 +113,7 @@ class RunLog:
         self._can_writers[i].on_message_received(msg)
         self.can_frames[i] += 1
 
-    def sample(self, snap: "TruthSnapshot", autopilots: dict) -> None:
+    def sample(self, snap: TruthSnapshot, autopilots: dict) -> None:
         """One CSV row per vehicle: the truth in ``snap`` beside each autopilot's belief at that time."""
         if snap.t_us == self._last_t_us:
             return

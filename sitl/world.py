@@ -41,24 +41,23 @@ ESC and pan servo CAN frames, the run log through `RunLog`, and optical.csv.
 from __future__ import annotations
 
 import logging
-import socket
 import subprocess
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Callable
 
 import can
 import numpy as np
 
 from messages import dronecan as codec
 from messages import lockstep as ls
+from sitl.acoustic.network import AcousticNetwork
 from sitl.devices.esc import EscNode
 from sitl.devices.nav_sensors import NavSensorSuite, lockstep_sample
 from sitl.devices.pan_servo import PanServoNode
 from sitl.dynamics import medusa
 from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
-from sitl.acoustic.network import AcousticNetwork
 from sitl.optical.network import OpticalNetwork, OpticalSnapshot
 from sitl.pacer import Pacer
 from sitl.run_log import TruthSnapshot
@@ -343,7 +342,7 @@ class World:
             return
         try:
             reply = ap.link.recv()
-        except socket.timeout:
+        except TimeoutError:
             self._drop(ap, t_us, f"no answer within {self.scenario.lockstep_timeout_s} s (wall)")
             return
         except (ls.PeerClosed, OSError) as exc:

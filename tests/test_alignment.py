@@ -151,7 +151,7 @@ def test_amplitude_grows_after_two_slow_periods_up_to_the_max(f_hz: float) -> No
     head, t0 = start_sweep(f_hz)
     a0, g = GAINS.sweep_a0_rad, GAINS.sweep_growth
     expected = []
-    for k, t in enumerate(np.arange(t0, t0 + 8 * SLOW_PERIOD_S, 0.05)):
+    for _k, t in enumerate(np.arange(t0, t0 + 8 * SLOW_PERIOD_S, 0.05)):
         head.update(float(t), 0.3, BELOW_W)
         growths = math.floor((t - t0 + 1e-12) / (2 * SLOW_PERIOD_S))
         expected.append(min(a0 * g ** growths, GAINS.sweep_amax_rad))

@@ -10,7 +10,9 @@ import pytest
 
 from autopilot import law_config
 from autopilot.coop.coordination import (
-    PAPER_K_GAMMA, coordination_correction_per_s, speed_reference_m_s,
+    PAPER_K_GAMMA,
+    coordination_correction_per_s,
+    speed_reference_m_s,
 )
 from autopilot.coop.triggers import StateTrigger, TimeTrigger, TriggerState
 from autopilot.mission.path import build_path

@@ -8,13 +8,28 @@ from collections import deque
 import pytest
 
 from autopilot.coop.coordination import (
-    FUTURE_SAMPLE_TOLERANCE_S, PAPER_K_GAMMA, CommGraph, Coordinator, CoordinationParams,
-    NeighbourEstimator, OwnEstimator, coordination_correction_per_s, disagreement,
-    k_gamma_from_arc_length, normalised_progress, paper_fig6_graph, speed_reference_bounds_m_s,
+    FUTURE_SAMPLE_TOLERANCE_S,
+    PAPER_K_GAMMA,
+    CommGraph,
+    CoordinationParams,
+    Coordinator,
+    NeighbourEstimator,
+    OwnEstimator,
+    coordination_correction_per_s,
+    disagreement,
+    k_gamma_from_arc_length,
+    normalised_progress,
+    paper_fig6_graph,
+    speed_reference_bounds_m_s,
     speed_reference_m_s,
 )
 from autopilot.coop.triggers import (
-    ContinuousTrigger, StateTrigger, StateTriggerParams, TimeTrigger, TimeTriggerParams, trigger_for_mode,
+    ContinuousTrigger,
+    StateTrigger,
+    StateTriggerParams,
+    TimeTrigger,
+    TimeTriggerParams,
+    trigger_for_mode,
 )
 from messages.dialect import load
 

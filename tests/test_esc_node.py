@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from messages import dronecan as codec
-from sitl.devices.esc import EscNode, EscParams, US_PER_S
+from sitl.devices.esc import US_PER_S, EscNode, EscParams
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams
 
 PHYSICS_DT_US = 10_000

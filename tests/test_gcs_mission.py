@@ -112,7 +112,7 @@ class ScriptedVehicle:
         while not self._stop.is_set():
             try:
                 data, addr = self.sock.recvfrom(4096)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             self._peer = addr
             for msg in self.mav.parse_buffer(data) or []:

@@ -6,8 +6,16 @@ import math
 import pytest
 
 from autopilot.coop.triggers import (
-    LONE_VEHICLE_SIGMA_I, ContinuousTrigger, PeriodicTrigger, StateTrigger, StateTriggerParams,
-    TimeTrigger, TimeTriggerParams, Trigger, TriggerState, trigger_for_mode,
+    LONE_VEHICLE_SIGMA_I,
+    ContinuousTrigger,
+    PeriodicTrigger,
+    StateTrigger,
+    StateTriggerParams,
+    TimeTrigger,
+    TimeTriggerParams,
+    Trigger,
+    TriggerState,
+    trigger_for_mode,
 )
 from messages.dialect import load
 
@@ -104,7 +112,7 @@ def test_time_trigger_fires_exactly_when_error_reaches_eta():
 
     sent_at, log = run_checks(trigger, 60.0, error)
     assert sent_at[0] == 0.0 and len(sent_at) > 5
-    for (t, h, send) in log:
+    for (_t, h, send) in log:
         assert send == (h >= 0.0)
     # the analytic crossing time after each send, then the first check at or after it
     for last, nxt in zip(sent_at, sent_at[1:]):

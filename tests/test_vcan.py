@@ -11,9 +11,9 @@ import can
 import pytest
 
 from sitl.vcan import LoopbackUdpBus
+from sitl.vcan.udp_bus import BROADCAST_ADDRESS, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, HEADER, MAGIC, VERSION
 
 from .vcan_ports import port  # noqa: F401 (a fixture)
-from sitl.vcan.udp_bus import BROADCAST_ADDRESS, FLAG_EXTENDED, FLAG_FD, FLAG_REMOTE, HEADER, MAGIC, VERSION
 
 BURST_FRAMES = 5000
 # Kernel memory charged per queued small datagram on loopback is well under this.

@@ -59,7 +59,7 @@ class EscNode:
         self.timeouts = 0
         self.stopped_at_us: int | None = None
 
-    def on_transfer(self, t_us: int, decoded: "codec.DecodedTransfer") -> None:
+    def on_transfer(self, t_us: int, decoded: codec.DecodedTransfer) -> None:
         if decoded.data_type_name != RAW_COMMAND_DATA_TYPE:
             return
         cmd = list(decoded.payload.cmd)

@@ -30,9 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from messages import lockstep as ls
-
-from sitl.dynamics.medusa import (PSI_RAD, R_RAD_S, STATE_DIM, U_M_S, X_M, Y_M,
-                                  wrap_angle_rad)
+from sitl.dynamics.medusa import PSI_RAD, R_RAD_S, STATE_DIM, U_M_S, X_M, Y_M, wrap_angle_rad
 
 US_PER_S = 1_000_000
 # Normals are drawn from the Generator in blocks: one numpy call per block instead of

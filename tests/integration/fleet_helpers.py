@@ -50,7 +50,7 @@ class BackgroundFleet:
         self.error: BaseException | None = None
         self._thread = None
 
-    def __enter__(self) -> "BackgroundFleet":
+    def __enter__(self) -> BackgroundFleet:
         import threading
 
         self.fleet.start()

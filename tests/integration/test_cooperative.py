@@ -14,8 +14,8 @@ from dataclasses import replace
 import pytest
 
 from messages.dialect import load
-from sitl.fleet import run_fleet
 from sitl.acoustic.medium import AcousticParams
+from sitl.fleet import run_fleet
 
 from .fleet_helpers import read_csv, scenario
 

@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import pytest
 
+from autopilot.mavlink.endpoint import SIM_EPOCH_UNIX_S
+from autopilot.mavlink.telemetry import DEFAULT_STREAM_RATES_HZ
 from gcs_tools.client import command
 from gcs_tools.client import core as link
 from messages.dialect import install, load
-from autopilot.mavlink.endpoint import SIM_EPOCH_UNIX_S
-from autopilot.mavlink.telemetry import DEFAULT_STREAM_RATES_HZ
 
 from .fleet_helpers import BackgroundFleet, scenario
 

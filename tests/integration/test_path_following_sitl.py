@@ -2,8 +2,6 @@
 
 from dataclasses import replace
 
-import pytest
-
 from sitl.devices.nav_sensors import NavSensorParams
 from sitl.fleet import run_fleet
 from sitl.scenario import CurrentSpec, LawnmowerSpec
