@@ -85,7 +85,8 @@ def format_candump_line(
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m gcs_tools.candump", description=__doc__.split("\n")[0])
     parser.add_argument("channel", help="bus channel (the UDP port for udp_loopback, e.g. 42001; vcan0 for socketcan)")
-    parser.add_argument("-i", "--interface", default=DEFAULT_INTERFACE, help="python-can interface (default %(default)s)")
+    parser.add_argument("-i", "--interface", default=DEFAULT_INTERFACE,
+                        help="python-can interface (default %(default)s)")
     parser.add_argument("--decode", action="store_true", help="append the DroneCAN reading of each completed transfer")
     parser.add_argument("--log", metavar="FILE", help="also write candump .log format to FILE")
     parser.add_argument("-n", "--count", type=int, default=None, help="exit after COUNT frames")

@@ -287,7 +287,8 @@ def encode_done(d: Done) -> bytes:
     b = d.belief
     return _frame(
         _DONE.pack(FRAME_DONE, d.seq, d.can_tx_count)
-        + _BELIEF.pack(b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.path_length_m, b.cross_track_m, b.mission_state)
+        + _BELIEF.pack(b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.path_length_m, b.cross_track_m,
+                       b.mission_state)
         + _pack_belief_optical(b)
         + _pack_modem_tx(d.modem_tx)
         + _pack_modem_tx(d.optical_tx)

@@ -140,7 +140,7 @@ def run_all(runs: list[tuple[str, Scenario]], out: Path, jobs: int) -> list[dict
     # spawn: a worker starts clean instead of inheriting this process's state
     with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = []
-        for (name, _), job in zip(runs, work):
+        for (name, _), job in zip(runs, work, strict=True):
             future = pool.submit(_run_one, job)
             future.add_done_callback(lambda f, name=name: print(
                 f"compare_comms: {name} {'failed' if f.exception() else 'done'}", file=sys.stderr, flush=True))
@@ -176,10 +176,10 @@ def main(argv: list[str] | None = None) -> int:
     except (RuntimeError, ValueError, OSError) as exc:
         print(f"compare_comms: a run failed: {exc}", file=sys.stderr)
         return 1
-    rows = [summarise(sc.comms, report, sc.coop_start_s) for (_, sc), report in zip(runs, reports)]
+    rows = [summarise(sc.comms, report, sc.coop_start_s) for (_, sc), report in zip(runs, reports, strict=True)]
     out.mkdir(parents=True, exist_ok=True)
     if args.sensitivity:
-        for row, (_, sc) in zip(rows, runs):
+        for row, (_, sc) in zip(rows, runs, strict=True):
             row.update(theta_i=sc.autopilot_params["ETC_THETA"], eps0_m2=sc.autopilot_params["ETC_EPS0_M2"])
         (out / "sensitivity.json").write_text(json.dumps(rows, indent=2) + "\n")
         print(sensitivity_table(rows))

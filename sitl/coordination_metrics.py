@@ -51,7 +51,7 @@ class CoordinationMetrics:
             return {"coordination_error_rms_m": None, "coordination_error_max_m": None, "converged_s": None,
                     "coordination_samples": len(self.errors_m), "converged_threshold_m": self.converged_m}
         steady_from_s = self.times_s[k] + self.steady_after_s
-        tail = [e for t, e in zip(self.times_s[k:], self.errors_m[k:]) if t >= steady_from_s]
+        tail = [e for t, e in zip(self.times_s[k:], self.errors_m[k:], strict=True) if t >= steady_from_s]
         if not tail:
             tail = self.errors_m[k:]  # converged too late for a steady window: use what there is
         return {

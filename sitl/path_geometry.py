@@ -29,6 +29,7 @@ its first point as seen from the centre.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -183,14 +184,14 @@ def reference_path(waypoints_ne_m: Sequence[tuple[float, float]],
         raise ValueError(f"a path needs at least 2 waypoints, got {len(points)}")
     if len(radii) != len(points):
         raise ValueError(f"{len(points)} waypoints but {len(radii)} turn radii")
-    for k, ((n, e), r) in enumerate(zip(points, radii)):
+    for k, ((n, e), r) in enumerate(zip(points, radii, strict=True)):
         if not (math.isfinite(n) and math.isfinite(e)):
             raise ValueError(f"waypoint {k} is not finite: ({n}, {e})")
         if not (math.isfinite(r) and r >= 0.0):
             raise ValueError(f"waypoint {k}: turn radius must be finite and >= 0, got {r}")
 
     leg_length_m, leg_heading_rad = [], []
-    for k, ((n0, e0), (n1, e1)) in enumerate(zip(points, points[1:])):
+    for k, ((n0, e0), (n1, e1)) in enumerate(itertools.pairwise(points)):
         length = math.hypot(n1 - n0, e1 - e0)
         if length <= NEGLIGIBLE_LENGTH_M:
             raise ValueError(f"waypoints {k} and {k + 1} coincide: the leg has no direction")
@@ -225,7 +226,7 @@ def reference_path(waypoints_ne_m: Sequence[tuple[float, float]],
 
     pieces: list[Piece] = []
     s_m = 0.0
-    for leg, (length, heading) in enumerate(zip(leg_length_m, leg_heading_rad)):
+    for leg, (length, heading) in enumerate(zip(leg_length_m, leg_heading_rad, strict=True)):
         cos_h, sin_h = math.cos(heading), math.sin(heading)
         start_n, start_e = points[leg]
         straight_m = length - reach_m[leg] - reach_m[leg + 1]

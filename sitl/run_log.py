@@ -84,8 +84,9 @@ def _f(x: float, digits: int = 4) -> str:
 
 
 class RunLog:
-    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[ReferencePath | None], can_channel_labels: list[str],
-                 coord_converged_m: float = 1.0, coord_steady_after_s: float = 0.0) -> None:
+    def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[ReferencePath | None],
+                 can_channel_labels: list[str], coord_converged_m: float = 1.0,
+                 coord_steady_after_s: float = 0.0) -> None:
         out_dir.mkdir(parents=True, exist_ok=True)
         self.out_dir = out_dir
         self.vehicle_ids = vehicle_ids
@@ -97,7 +98,7 @@ class RunLog:
         self._can_labels = can_channel_labels
         self._can_writers = [
             can.CanutilsLogWriter(str(out_dir / f"vehicle_{vid}_can.log"), channel=label)
-            for vid, label in zip(vehicle_ids, can_channel_labels)
+            for vid, label in zip(vehicle_ids, can_channel_labels, strict=True)
         ]
         self.can_frames = [0] * len(vehicle_ids)
         self._last_t_us: int | None = None

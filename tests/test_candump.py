@@ -31,7 +31,8 @@ def vehicle_traffic() -> list[can.Message]:
     for k, node in enumerate(dc.ESC_NODE_IDS):
         status = dc.esc_status(k, 1500 * (k + 1), 16.0, 2.5, 305.0, 40, 0)
         frames += dc.encode_broadcast(status, node, 3, dc.PRIORITY_ESC_STATUS, 1.55)
-    frames += dc.encode_broadcast(dc.node_status(12, dc.HEALTH_OK, dc.MODE_OPERATIONAL), 21, 12, dc.PRIORITY_NODE_STATUS, 2.0)
+    node_status = dc.node_status(12, dc.HEALTH_OK, dc.MODE_OPERATIONAL)
+    frames += dc.encode_broadcast(node_status, 21, 12, dc.PRIORITY_NODE_STATUS, 2.0)
     return frames
 
 
@@ -192,7 +193,8 @@ def test_run_opens_the_bus_itself_from_interface_and_channel(port: int) -> None:
     out, err = io.StringIO(), io.StringIO()
     result: list[int] = []
     sniffer = threading.Thread(
-        target=lambda: result.append(run([str(port), "-i", "udp_loopback", "-n", "1", "--timeout", str(THREAD_WAIT_S)], out=out, err=err)))
+        target=lambda: result.append(run([str(port), "-i", "udp_loopback", "-n", "1", "--timeout", str(THREAD_WAIT_S)],
+                                         out=out, err=err)))
     msg = can.Message(arbitration_id=0x1404060A, data=bytes.fromhex("E80CC380C7"), is_extended_id=True, timestamp=1.0)
     with LoopbackUdpBus(port) as tx:
         sniffer.start()
@@ -212,7 +214,8 @@ def test_bad_arguments_give_an_error_status() -> None:
 
 
 def test_module_runs_as_a_program() -> None:
-    done = subprocess.run([sys.executable, "-m", "gcs_tools.candump", "--help"], capture_output=True, text=True, timeout=60)
+    done = subprocess.run([sys.executable, "-m", "gcs_tools.candump", "--help"], capture_output=True, text=True,
+                          timeout=60)
     assert done.returncode == 0 and "--decode" in done.stdout
 
 

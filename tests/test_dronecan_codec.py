@@ -48,7 +48,8 @@ def status_frames(tid: int = 3, t_s: float = 1.0, node: int = ESC_NODE) -> list[
 
 
 def frame(can_id: int, data: bytes, t_s: float = 1.0, **kw) -> can.Message:
-    return can.Message(arbitration_id=can_id, data=data, is_extended_id=kw.pop("is_extended_id", True), timestamp=t_s, **kw)
+    return can.Message(arbitration_id=can_id, data=data, is_extended_id=kw.pop("is_extended_id", True), timestamp=t_s,
+                       **kw)
 
 
 def message_id(dtid: int, node: int, priority: int = dc.PRIORITY_MEDIUM) -> int:
@@ -68,7 +69,8 @@ def test_raw_command_frame_is_the_documented_one_and_round_trips() -> None:
 
     (decoded,) = feed_all(dc.TransferDecoder(), frames)
     assert decoded.data_type_name == "uavcan.equipment.esc.RawCommand"
-    assert (decoded.source_node_id, decoded.data_type_id, decoded.transfer_id, decoded.priority) == (10, RAW_COMMAND_DTID, 7, 20)
+    assert (decoded.source_node_id, decoded.data_type_id, decoded.transfer_id, decoded.priority) == (
+        10, RAW_COMMAND_DTID, 7, 20)
     assert decoded.timestamp_s == 4.5
     assert list(decoded.payload.cmd) == [1000, -2000]
     assert dc.describe(decoded) == "uavcan.equipment.esc.RawCommand src=10 cmd=[1000, -2000]"
@@ -88,7 +90,8 @@ def test_esc_status_is_multi_frame_and_round_trips() -> None:
     frames = dc.encode_broadcast(status, ESC_NODE, 3, dc.PRIORITY_ESC_STATUS, 2.0)
     assert [len(f.data) for f in frames] == [8, 8, 3]
     assert [f.data[-1] for f in frames] == [0x80 | 3, 0x20 | 3, 0x40 | 3]  # start, toggle, end
-    assert [(f.arbitration_id, bytes(f.data)) for f in frames] == reference_frames(status, ESC_NODE, 3, dc.PRIORITY_ESC_STATUS)
+    assert [(f.arbitration_id, bytes(f.data)) for f in frames] == reference_frames(
+        status, ESC_NODE, 3, dc.PRIORITY_ESC_STATUS)
 
     decoder = dc.TransferDecoder()
     assert decoder.feed(frames[0]) is None and decoder.feed(frames[1]) is None
@@ -104,7 +107,8 @@ def test_node_status_round_trips() -> None:
     ns = dc.node_status(uptime_sec=123456, health=dc.HEALTH_WARNING, mode=dc.MODE_OPERATIONAL)
     frames = dc.encode_broadcast(ns, ESC_NODE, 0, dc.PRIORITY_NODE_STATUS, 3.0)
     assert len(frames) == 1 and len(frames[0].data) == 8
-    assert [(f.arbitration_id, bytes(f.data)) for f in frames] == reference_frames(ns, ESC_NODE, 0, dc.PRIORITY_NODE_STATUS)
+    assert [(f.arbitration_id, bytes(f.data)) for f in frames] == reference_frames(
+        ns, ESC_NODE, 0, dc.PRIORITY_NODE_STATUS)
     (decoded,) = feed_all(dc.TransferDecoder(), frames)
     assert decoded.data_type_id == NODE_STATUS_DTID
     assert (decoded.payload.uptime_sec, decoded.payload.health, decoded.payload.mode) == (123456, 1, 0)
@@ -182,10 +186,10 @@ def same(a, b) -> bool:
     if isinstance(a, float) and isinstance(b, float):
         return a == b or (math.isnan(a) and math.isnan(b))
     if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+        return isinstance(b, list) and len(a) == len(b) and all(same(x, y) for x, y in zip(a, b, strict=True))
     if isinstance(a, dc.DsdlPayload):
         return type(a) is type(b) and all(same(x, y) for (_, x), (_, y) in
-                                          zip(compiler.payload_fields(a), compiler.payload_fields(b)))
+                                          zip(compiler.payload_fields(a), compiler.payload_fields(b), strict=True))
     return a == b
 
 
@@ -210,7 +214,8 @@ def test_compiled_codec_matches_dronecan_for_every_message_type() -> None:
             frames = dc.encode_broadcast(payload, 42, tid, dc.PRIORITY_MEDIUM, 1.0)
             ref = T.Transfer(transfer_id=tid, source_node_id=42, payload=to_dronecan(payload),
                              transfer_priority=dc.PRIORITY_MEDIUM).to_frames()
-            assert [(f.arbitration_id, bytes(f.data)) for f in frames] == [(r.message_id, bytes(r.bytes)) for r in ref], dtype.full_name
+            want = [(r.message_id, bytes(r.bytes)) for r in ref]
+            assert [(f.arbitration_id, bytes(f.data)) for f in frames] == want, dtype.full_name
             decoder = dc.TransferDecoder()
             (decoded,) = feed_all(decoder, frames)
             theirs = T.Transfer()
@@ -323,7 +328,8 @@ def test_wrong_lengths_are_counted() -> None:
     chunks = [stream[i:i + 7] for i in range(0, len(stream), 7)]
     tails = [0x80 | 2] + [(0x20 if i % 2 else 0) | 2 for i in range(1, len(chunks))]
     tails[-1] |= 0x40
-    feed_all(decoder, [frame(message_id(ESC_STATUS_DTID, 21), c + bytes((t,))) for c, t in zip(chunks, tails)])
+    esc_status_id = message_id(ESC_STATUS_DTID, 21)
+    feed_all(decoder, [frame(esc_status_id, c + bytes((t,))) for c, t in zip(chunks, tails, strict=True)])
     assert decoder.rejected["wrong_length"] == 3 and decoder.transfers == 0
 
 
@@ -333,9 +339,10 @@ def test_frames_that_are_not_broadcast_transfers_are_counted() -> None:
     decoder.feed(frame(message_id(NODE_STATUS_DTID, 21) | 0x80, b"\x01\xc0"))       # service bit
     decoder.feed(frame(message_id(NODE_STATUS_DTID, 0), b"\x01\xc0"))               # anonymous
     decoder.feed(frame(message_id(NODE_STATUS_DTID, 21), b""))                      # no tail byte
-    decoder.feed(can.Message(arbitration_id=message_id(NODE_STATUS_DTID, 21), is_extended_id=True, is_remote_frame=True, dlc=1))
+    node_status_id = message_id(NODE_STATUS_DTID, 21)
+    decoder.feed(can.Message(arbitration_id=node_status_id, is_extended_id=True, is_remote_frame=True, dlc=1))
     decoder.feed(can.Message(is_error_frame=True))
-    decoder.feed(can.Message(arbitration_id=message_id(NODE_STATUS_DTID, 21), is_extended_id=True, is_fd=True, data=bytes(12)))
+    decoder.feed(can.Message(arbitration_id=node_status_id, is_extended_id=True, is_fd=True, data=bytes(12)))
     assert decoder.rejected == {"not_extended": 1, "service": 1, "anonymous": 1, "empty_frame": 1,
                                 "remote_frame": 1, "error_frame": 1, "fd_frame": 1}
 
@@ -372,7 +379,8 @@ def test_random_frames_never_raise() -> None:
         if i % 2:
             can_id = rng.getrandbits(29)
         else:  # known types, so reassembly and decoding paths get exercised too
-            can_id = message_id(rng.choice(known), rng.randint(0, 127), rng.randint(0, 31)) | (rng.random() < 0.05) * 0x80
+            can_id = (message_id(rng.choice(known), rng.randint(0, 127), rng.randint(0, 31))
+                      | (rng.random() < 0.05) * 0x80)
         data = rng.randbytes(rng.randint(0, 8))
         decoder.feed(can.Message(arbitration_id=can_id, data=data, is_extended_id=rng.random() < 0.95, timestamp=t_s))
     assert "internal_error" not in decoder.rejected

@@ -12,6 +12,7 @@ checked on a clock of the test's own.
 
 from __future__ import annotations
 
+import itertools
 import os
 import socket
 import subprocess
@@ -332,7 +333,7 @@ def test_unanswered_step_is_resent_evenly_within_its_budget_then_fails(monkeypat
         call(conn, budget_s)
     times = [t for t, k in conn.sent if k == kind]
     assert len(times) == 1 + core.RESEND_RETRIES  # resent, not flooded
-    gaps = [b - a for a, b in zip(times, times[1:])]
+    gaps = [b - a for a, b in itertools.pairwise(times)]
     assert gaps == pytest.approx([budget_s / (1 + core.RESEND_RETRIES)] * core.RESEND_RETRIES)
     assert conn.now_s == pytest.approx(budget_s)
 
@@ -429,7 +430,7 @@ def test_download_library_and_cli_file(vehicle, plan_file, tmp_path, capsys):
     finally:
         conn.close()
     assert len(got) == len(items)
-    for a, b in zip(got, items):
+    for a, b in zip(got, items, strict=True):
         assert (a.command, a.frame, a.param3) == (b.command, b.frame, pytest.approx(b.param3))
         assert a.x == pytest.approx(b.x, abs=1e-7) and a.y == pytest.approx(b.y, abs=1e-7)
     out_file = tmp_path / "back.waypoints"

@@ -120,7 +120,7 @@ def test_formation_files_read_back_into_the_same_missions(tmp_path):
         assert got.speed_m_s == want.speed_m_s
         assert got.turn_radii_m == pytest.approx(want.turn_radii_m)
         assert len(got.waypoints_ne_m) == len(want.waypoints_ne_m)
-        for g, w in zip(got.waypoints_ne_m, want.waypoints_ne_m):
+        for g, w in zip(got.waypoints_ne_m, want.waypoints_ne_m, strict=True):
             assert g == pytest.approx(w, abs=1e-6)
 
 

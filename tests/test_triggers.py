@@ -1,6 +1,7 @@
 """Tests of autopilot.coop.triggers: each trigger sends exactly when its function h >= 0
 (eqs. 14 and 15, periodic, continuous), and the guards and parameter checks around it."""
 
+import itertools
 import math
 
 import pytest
@@ -94,7 +95,7 @@ def test_time_threshold_decays_as_eta():
     assert trigger.eta(20.0) == pytest.approx(0.105)
     assert trigger.eta(25.0) == pytest.approx(0.005 + 0.1 / math.e)
     values = [trigger.eta(20.0 + k) for k in range(100)]
-    assert all(a > b for a, b in zip(values, values[1:]))
+    assert all(a > b for a, b in itertools.pairwise(values))
     assert trigger.eta(1000.0) == pytest.approx(0.005, abs=1e-12)
     # h = |e| - eta(t): the sign of e does not matter
     for e in (-0.05, 0.05):
@@ -115,7 +116,7 @@ def test_time_trigger_fires_exactly_when_error_reaches_eta():
     for (_t, h, send) in log:
         assert send == (h >= 0.0)
     # the analytic crossing time after each send, then the first check at or after it
-    for last, nxt in zip(sent_at, sent_at[1:]):
+    for last, nxt in itertools.pairwise(sent_at):
         lo, hi = last, last + 100.0
         for _ in range(100):
             mid = 0.5 * (lo + hi)
@@ -182,7 +183,7 @@ def _fields(trigger):
 def test_minimum_inter_event_time_spaces_broadcasts():
     trigger = ContinuousTrigger(start_time_s=0.0, min_inter_event_s=0.3)
     sent_at, _ = run_checks(trigger, 3.0)
-    gaps = [b - a for a, b in zip(sent_at, sent_at[1:])]
+    gaps = [b - a for a, b in itertools.pairwise(sent_at)]
     assert all(g == pytest.approx(0.3) for g in gaps) and len(sent_at) == 11  # 0, 0.3, ..., 3 s
 
 

@@ -64,11 +64,13 @@ def test_frames_cross_both_ways_with_sender_timestamps(pair) -> None:
 
     assert len(got_b) == 1 and len(got_a) == 1
     msg = got_b[0]
-    assert (msg.arbitration_id, msg.is_extended_id, bytes(msg.data), msg.dlc) == (0x1404060A, True, b"\xe8\x0c\xc3\x80\xc7", 5)
+    assert (msg.arbitration_id, msg.is_extended_id, bytes(msg.data), msg.dlc) == (
+        0x1404060A, True, b"\xe8\x0c\xc3\x80\xc7", 5)
     assert msg.timestamp == 12.5
     assert msg.channel == str(a.port) and msg.is_rx
     back = got_a[0]
-    assert (back.arbitration_id, back.is_extended_id, bytes(back.data), back.timestamp) == (0x123, False, b"\x01", 0.125)
+    assert (back.arbitration_id, back.is_extended_id, bytes(back.data), back.timestamp) == (
+        0x123, False, b"\x01", 0.125)
 
 
 def test_own_frames_are_not_received_by_default(pair) -> None:
@@ -177,7 +179,8 @@ def test_sequence_gaps_are_counted(port: int) -> None:
 
 
 def test_python_can_finds_the_backend_by_entry_point(port: int) -> None:
-    with can.Bus(interface="udp_loopback", channel=port) as rx, can.Bus(interface="udp_loopback", channel=str(port)) as tx:
+    with (can.Bus(interface="udp_loopback", channel=port) as rx,
+          can.Bus(interface="udp_loopback", channel=str(port)) as tx):
         assert isinstance(rx, LoopbackUdpBus) and isinstance(tx, LoopbackUdpBus)
         tx.send(can.Message(arbitration_id=0x42, data=b"\x01\x02\x03", is_extended_id=True, timestamp=5.5))
         msg = rx.recv(timeout=RECV_TIMEOUT_S)
@@ -193,7 +196,8 @@ def test_zero_timestamp_is_stamped_with_host_time_at_send(pair) -> None:
 
 def test_fd_and_remote_frames_round_trip(pair) -> None:
     a, b = pair
-    a.send(can.Message(arbitration_id=0x100, data=bytes(range(64)), is_fd=True, bitrate_switch=True, is_extended_id=True, timestamp=1.0))
+    a.send(can.Message(arbitration_id=0x100, data=bytes(range(64)), is_fd=True, bitrate_switch=True,
+                       is_extended_id=True, timestamp=1.0))
     a.send(can.Message(arbitration_id=0x101, dlc=3, is_remote_frame=True, is_extended_id=False, timestamp=1.0))
     fd, remote = b.recv_until(a.sender_id, 2, RECV_TIMEOUT_S)
     assert fd.is_fd and fd.bitrate_switch and bytes(fd.data) == bytes(range(64)) and fd.dlc == 64
@@ -201,7 +205,8 @@ def test_fd_and_remote_frames_round_trip(pair) -> None:
 
 
 def test_filters_apply_to_recv_until(port: int) -> None:
-    with LoopbackUdpBus(port) as tx, LoopbackUdpBus(port, can_filters=[{"can_id": 0x20, "can_mask": 0xFF, "extended": True}]) as rx:
+    only_0x20 = [{"can_id": 0x20, "can_mask": 0xFF, "extended": True}]
+    with LoopbackUdpBus(port) as tx, LoopbackUdpBus(port, can_filters=only_0x20) as rx:
         tx.send(can.Message(arbitration_id=0x10, is_extended_id=True, timestamp=1.0))
         tx.send(can.Message(arbitration_id=0x20, is_extended_id=True, timestamp=1.0))
         got = rx.recv_until(tx.sender_id, 2, RECV_TIMEOUT_S)

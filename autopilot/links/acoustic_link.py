@@ -25,7 +25,9 @@ mav = load()
 
 US_PER_S = 1_000_000
 US_PER_MS = 1000
-#: The issue's budget for one coordination frame on the acoustic link.
+#: Largest coordination frame the acoustic link allows, in bytes. One unsigned MEDUSA_COORD_STATE
+#: MAVLink 2 frame is 20 bytes; the cap sits well under the modem's 64-byte frame so that each
+#: coordination broadcast keeps its airtime short.
 COORD_FRAME_MAX_BYTES = 21
 UINT32_MODULUS = 1 << 32
 
@@ -53,7 +55,7 @@ class AcousticLink:
         """Queue one MEDUSA_COORD_STATE for the modem; returns the frame."""
         time_boot_ms = (t_us // US_PER_MS) % UINT32_MODULUS
         frame = bytes(mav.MAVLink_medusa_coord_state_message(time_boot_ms, gamma).pack(self._packer))
-        if len(frame) > COORD_FRAME_MAX_BYTES:  # the dialect defines it; this guards the budget
+        if len(frame) > COORD_FRAME_MAX_BYTES:  # the dialect fixes the size; this guards the cap
             raise AssertionError(f"MEDUSA_COORD_STATE frame is {len(frame)} bytes")
         self._outbox.append(frame)
         self.tx_frames += 1

@@ -97,7 +97,8 @@ def actuator_array_command(commands: Sequence[ActuatorCommand | Sequence[Any]]) 
         try:
             actuator_id, command_type, command_value = entry
         except (TypeError, ValueError):
-            raise ValueError(f"commands[{i}] must be (actuator_id, command_type, command_value), got {entry!r}") from None
+            raise ValueError(f"commands[{i}] must be (actuator_id, command_type, command_value), "
+                             f"got {entry!r}") from None
         command = _Command.__new__(_Command)
         command.actuator_id = check_int(f"commands[{i}].actuator_id", actuator_id, *_ACTUATOR_ID_RANGE)
         command.command_type = check_int(f"commands[{i}].command_type", command_type, *_COMMAND_TYPE_RANGE)
@@ -129,6 +130,7 @@ def actuator_status(
     msg.speed = check_float16("speed", speed)
     pct = check_int("power_rating_pct", power_rating_pct, *_POWER_PCT_RANGE)
     if _POWER_RATING_FULL_PCT < pct < POWER_RATING_PCT_UNKNOWN:
-        raise ValueError(f"power_rating_pct = {pct}: 0..{_POWER_RATING_FULL_PCT} or {POWER_RATING_PCT_UNKNOWN} (unknown)")
+        raise ValueError(f"power_rating_pct = {pct}: 0..{_POWER_RATING_FULL_PCT} "
+                         f"or {POWER_RATING_PCT_UNKNOWN} (unknown)")
     msg.power_rating_pct = pct
     return msg

@@ -15,7 +15,7 @@ dronecan knows; the stack itself sends only compiled types.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any
 
 import can
 import dronecan
@@ -43,7 +43,7 @@ MAX_TRANSFER_BYTES = transport.CRC_BYTES + max(
 )
 
 #: What DecodedTransfer.payload holds: a compiled payload, or a dronecan object for unions.
-Payload = Union[DsdlPayload, CompoundValue]
+Payload = DsdlPayload | CompoundValue
 
 
 # ---- per data type facts, cached --------------------------------------------------------
@@ -98,7 +98,8 @@ def encode_broadcast(
         raise ValueError(f"{compound.full_name} has no default data type id")
     if len(body) + transport.CRC_BYTES > MAX_TRANSFER_BYTES:
         raise ValueError(f"{compound.full_name} payload of {len(body)} bytes is too long for one transfer")
-    return transport.encode_frames(body, data_type_id, compound.base_crc, source_node_id, transfer_id, priority, timestamp_s)
+    return transport.encode_frames(body, data_type_id, compound.base_crc, source_node_id, transfer_id, priority,
+                                   timestamp_s)
 
 
 # ---- decoding -----------------------------------------------------------------------------

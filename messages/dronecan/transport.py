@@ -148,7 +148,8 @@ def encode_frames(
     can_id = (priority << _PRIORITY_SHIFT) | (data_type_id << _DTID_SHIFT) | source_node_id
     if len(body) <= FRAME_PAYLOAD_BYTES:
         tail = _TAIL_START | _TAIL_END | transfer_id
-        return [can.Message(timestamp=timestamp_s, arbitration_id=can_id, is_extended_id=True, data=body + bytes((tail,)))]
+        return [can.Message(timestamp=timestamp_s, arbitration_id=can_id, is_extended_id=True,
+                            data=body + bytes((tail,)))]
 
     crc = crc16_ccitt(body, transfer_crc_seed)
     stream = bytes((crc & _BYTE_MASK, crc >> _BYTE_BITS)) + body
@@ -319,7 +320,8 @@ class Reassembler(Generic[_Delivered]):
         if not end:
             return None
         del sessions[key]
-        return self._complete(session.start_s, source, data_type_id, transfer_id, session.priority, session.buffer, True)
+        return self._complete(session.start_s, source, data_type_id, transfer_id, session.priority, session.buffer,
+                              True)
 
     def _complete(
         self,

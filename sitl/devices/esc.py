@@ -40,7 +40,8 @@ class EscParams:
 class EscNode:
     """One ESC on one vehicle's bus. The world owns the bus and the thruster bank."""
 
-    def __init__(self, node_id: int, esc_index: int, vehicle_index: int, bank, params: EscParams, start_us: int = 0) -> None:
+    def __init__(self, node_id: int, esc_index: int, vehicle_index: int, bank, params: EscParams,
+                 start_us: int = 0) -> None:
         self.node_id = node_id
         self.esc_index = esc_index
         self.vehicle_index = vehicle_index

@@ -440,7 +440,7 @@ def format_fig5(data: Fig5Data) -> str:
         lines.append("  ".join(row))
     lines.append(f"# receiver threshold (sensitivity at the calibration BER): "
                  f"{power_dbm(data.threshold_W):.2f} dBm")
-    for d, tx, both in zip(data.ranges_m, data.usable_tx_only_rad, data.usable_both_heads_rad):
+    for d, tx, both in zip(data.ranges_m, data.usable_tx_only_rad, data.usable_both_heads_rad, strict=True):
         lines.append(f"# usable misalignment at {d:g} m: transmitter only +-{math.degrees(tx):.2f} deg, "
                      f"both heads +-{math.degrees(both):.2f} deg")
     return "\n".join(lines)

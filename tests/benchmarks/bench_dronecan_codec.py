@@ -142,7 +142,8 @@ def check(case: Case) -> None:
     if not body == dronecan_body(value) == theirs_serialise(value):
         raise AssertionError(f"{case.name}: payload bytes differ")
     ours_frames, theirs_frames = ours_encode(case), theirs_encode(case)
-    if [(m.arbitration_id, bytes(m.data)) for m in ours_frames] != [(m.arbitration_id, bytes(m.data)) for m in theirs_frames]:
+    if ([(m.arbitration_id, bytes(m.data)) for m in ours_frames]
+            != [(m.arbitration_id, bytes(m.data)) for m in theirs_frames]):
         raise AssertionError(f"{case.name}: frames differ")
     if not _same_fields(ours_decoder()(theirs_frames), theirs_decoder()(ours_frames)):
         raise AssertionError(f"{case.name}: decoded values differ")
@@ -176,8 +177,10 @@ def measure(case: Case, number: int, repeat: int) -> dict[str, tuple[float, floa
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--number", type=int, default=DEFAULT_NUMBER, help="calls per timing run (default %(default)s)")
-    parser.add_argument("--repeat", type=int, default=DEFAULT_REPEAT, help="timing runs, best kept (default %(default)s)")
+    parser.add_argument("--number", type=int, default=DEFAULT_NUMBER,
+                        help="calls per timing run (default %(default)s)")
+    parser.add_argument("--repeat", type=int, default=DEFAULT_REPEAT,
+                        help="timing runs, best kept (default %(default)s)")
     args = parser.parse_args(argv)
     if args.number < 1 or args.repeat < 1:
         parser.error("--number and --repeat must be >= 1")

@@ -54,7 +54,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration-s", type=float, default=DEFAULT_DURATION_S,
                         help="simulated seconds per run (default %(default)s)")
     args = parser.parse_args(argv)
-    print(f"{'vehicles':>8} {'sim s':>7} {'wall s':>7} {'x real time':>12} {'world MB':>9} {'autopilot MB':>13} {'world CPU s':>12} {'autopilots CPU s':>17}")
+    print(f"{'vehicles':>8} {'sim s':>7} {'wall s':>7} {'x real time':>12} {'world MB':>9} {'autopilot MB':>13} "
+          f"{'world CPU s':>12} {'autopilots CPU s':>17}")
     with tempfile.TemporaryDirectory(prefix="medusa-bench-") as tmp:
         for n in args.vehicles:
             report = run_once(n, args.duration_s, Path(tmp) / f"n{n}")

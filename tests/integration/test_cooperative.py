@@ -1,4 +1,4 @@
-"""Issue 4 acceptance: cooperative path following over the emulated acoustic network.
+"""Cooperative path following over the emulated acoustic network.
 
 Full multi-process fleet runs in simulated time (three vehicles, a two-leg lawnmower to keep
 the suite short). What left each vehicle is read back from the run's acoustic.csv (every
@@ -9,6 +9,7 @@ each vehicle decided is read from its coordination log (trigger value at every s
 from __future__ import annotations
 
 import csv
+import itertools
 from dataclasses import replace
 
 import pytest
@@ -72,12 +73,12 @@ def test_periodic_frames_are_sampled_at_exactly_the_set_period(periodic_slow_run
     for vid in (1, 2, 3):
         stamps = [m.time_boot_ms for _, v, m in tx if v == vid]
         assert len(stamps) > 50
-        assert {b - a for a, b in zip(stamps, stamps[1:])} == {period_ms}
+        assert {b - a for a, b in itertools.pairwise(stamps)} == {period_ms}
         assert stamps[0] == sc.coop_start_s * MS_PER_S
         # The three vehicles sample at the same instants, so their modems contend for the
         # channel (carrier sense and back-off): each frame still leaves before the next sample.
         starts = [t for t, v, _ in tx if v == vid]
-        waits = [t - s / MS_PER_S for t, s in zip(starts, stamps)]
+        waits = [t - s / MS_PER_S for t, s in zip(starts, stamps, strict=True)]
         assert 0 < min(waits) and max(waits) < period_ms / MS_PER_S
 
 
@@ -99,7 +100,7 @@ def test_event_triggered_frames_leave_only_when_the_trigger_says_so(state_run):
                                            if r["event"] == "tx")))
         params = sc.acoustic
         medium_airtime_s = params.preamble_s + params.guard_s + 8 * frame_len / params.bit_rate_bps
-        assert all(b - a >= medium_airtime_s for a, b in zip(starts, starts[1:]))
+        assert all(b - a >= medium_airtime_s for a, b in itertools.pairwise(starts))
 
 
 def test_state_triggered_keeps_formation_with_far_fewer_frames(state_run, periodic_2hz_run):

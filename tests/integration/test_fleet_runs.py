@@ -1,4 +1,4 @@
-"""Issue 2 acceptance: the demo fleet completes, runs are deterministic, report contract."""
+"""The demo fleet completes its missions, the same seed gives the same run, and the run report keeps its contract."""
 
 import json
 import math
@@ -90,4 +90,5 @@ def test_killed_autopilot_stops_its_thrusters_and_the_others_go_on(tmp_path):
         late = [r for r in others if float(r["t_s"]) >= SHORT_S - 10.0]
         assert late and all(r["autopilot_alive"] in ("1", "True") for r in late)
         assert all(float(r["esc_cmd_port_pct"]) != 0.0 for r in late)
-        assert float(late[-1]["est_s_m"]) > float(next(r for r in others if float(r["t_s"]) >= KILL_AT_S)["est_s_m"]) + 20.0
+        at_kill = next(r for r in others if float(r["t_s"]) >= KILL_AT_S)
+        assert float(late[-1]["est_s_m"]) > float(at_kill["est_s_m"]) + 20.0

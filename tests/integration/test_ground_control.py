@@ -1,4 +1,4 @@
-"""Issue 3 acceptance: ground control over real UDP sockets against running SITL vehicles.
+"""Ground control over real UDP sockets against running SITL vehicles.
 
 Each test drives vehicles of a fleet started with no missions (``--no-mission``), as a
 ground station would, through the project's ground-control client (gcs_tools), or through

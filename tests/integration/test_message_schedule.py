@@ -1,5 +1,5 @@
-"""Issue 3 acceptance: telemetry streams keep their rates in simulated time, and
-MAV_CMD_SET_MESSAGE_INTERVAL changes them.
+"""Telemetry streams keep their rates in simulated time, and MAV_CMD_SET_MESSAGE_INTERVAL
+changes them.
 
 Rates are measured from the vehicle's own .tlog, whose timestamps are simulated time, so
 the result does not depend on how fast the machine ran the fleet. The test waits on the
@@ -60,22 +60,25 @@ def rate_hz(times, lo_s, hi_s):
     return (len(inside) - 1) / (inside[-1] - inside[0])
 
 
+def set_interval(conn, message_id: int, interval_us: int) -> int:
+    """MAV_CMD_SET_MESSAGE_INTERVAL for one message; returns the vehicle's MAV_RESULT."""
+    return command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL, [message_id, interval_us],
+                                STEP_TIMEOUT_S)
+
+
 @pytest.fixture(scope="module")
 def schedule_run(tmp_path_factory):
     sc = scenario(vehicles=1, no_mission=True, speedup=TEST_SPEEDUP, duration_s=3600.0)
     out = tmp_path_factory.mktemp("schedule") / "run"
     with BackgroundFleet(sc, out) as fleet:
-        conn = link.vehicle_connection(VEHICLE, "127.0.0.1", sc.mavlink_port_base)
+        conn = link.vehicle_connection(VEHICLE, "127.0.0.1", fleet.scenario.mavlink_port_base)
         try:
             wait_for_vehicle_time(conn, SETTLE_S + DEFAULT_WINDOW_S)
             interval_us = round(US_PER_S / NEW_ATTITUDE_HZ)
-            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                    [mav.MAVLINK_MSG_ID_ATTITUDE, interval_us], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                    [mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+            assert set_interval(conn, mav.MAVLINK_MSG_ID_ATTITUDE, interval_us) == mav.MAV_RESULT_ACCEPTED
+            assert set_interval(conn, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, -1) == mav.MAV_RESULT_ACCEPTED
             # Faster than the 20 Hz base loop cannot be honoured: refused, nothing changes.
-            assert command.send_command(conn, VEHICLE, mav.MAV_CMD_SET_MESSAGE_INTERVAL,
-                                    [mav.MAVLINK_MSG_ID_SYS_STATUS, 10_000], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
+            assert set_interval(conn, mav.MAVLINK_MSG_ID_SYS_STATUS, 10_000) == mav.MAV_RESULT_DENIED
             changed_ms = wait_for_vehicle_time(conn, 0)
             wait_for_vehicle_time(conn, changed_ms / MS_PER_S + AFTER_CHANGE_S + 2.0)
         finally:

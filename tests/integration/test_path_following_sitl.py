@@ -1,4 +1,4 @@
-"""Issue 2 acceptance: one vehicle on a 4-leg, 100 m lawnmower at 0.5 m/s, full stack."""
+"""One vehicle follows a 4-leg, 100 m lawnmower at 0.5 m/s with the full stack in the loop."""
 
 from dataclasses import replace
 
