@@ -45,10 +45,12 @@ Decisions:
 * Verification failure counts the file's bytes in ``bytes_corrupted`` and pulls it again
   from scratch, up to ``max_file_attempts`` times.  A file that cannot be had counts its
   bytes in ``bytes_lost``: gone from the server, its length not the manifest's, its open
-  refused, attempts used up, or a local write that failed.  An open refused because the
-  server's sessions are busy (NoSessionsAvailable, or Fail for a session id still open) is
-  not a refusal of the file: the client resets its own sessions, waits ``retry_timeout_s``
-  and asks again, for as long as it takes.
+  refused, attempts used up, or a local write that failed.  A file given up is not pulled
+  again by a later :meth:`sync` unless the manifest lists it with another SHA-256, so its
+  bytes count once.  An open refused because the server's sessions are busy
+  (NoSessionsAvailable, or Fail for a session id still open) is not a refusal of the file:
+  the client resets its own sessions, waits ``retry_timeout_s`` and asks again, for as long
+  as it takes.
 * A manifest line that is malformed or names anything but a plain file name is never
   pulled (it counts in ``entries_refused``); the other lines still are.
 * Replies not from the neighbour, not addressed to us, or not answering the outstanding
@@ -187,6 +189,7 @@ class FtpClient:
         self.counters = FtpClientCounters()
         self.records: dict[str, TransferRecord] = {}
         self._have: dict[str, str] = {}  # name -> sha256 of files verified here
+        self._given_up: dict[str, str] = {}  # name -> sha256 of files counted as lost
         self._dirs: deque[str] = deque()  # directories whose manifest is to be read
         self._files: deque[tuple[str, ManifestEntry]] = deque()
         self._read: _Read | None = None
@@ -204,6 +207,15 @@ class FtpClient:
     def idle(self) -> bool:
         """Nothing left to pull."""
         return self._step == "idle" and not self._dirs and not self._files and self._read is None
+
+    @property
+    def pulling(self) -> tuple[str, int] | None:
+        """The listed file being pulled now and its bytes received so far (its last good
+        offset), or None between files."""
+        read = self._read
+        if read is None or read.entry is None:
+            return None
+        return read.entry.name, read.received
 
     def sync(self, remote_dir: str) -> None:
         """Pull every file of the neighbour's ``remote_dir`` manifest not yet here."""
@@ -292,7 +304,7 @@ class FtpClient:
     def _next_file(self, now_s: float) -> _Read | None:
         while self._files:
             remote_dir, entry = self._files.popleft()
-            if self._already_here(entry):
+            if self._already_here(entry) or self._given_up.get(entry.name) == entry.sha256:
                 continue
             part = self.dest_dir / (entry.name + PARTIAL_SUFFIX)
             self.records[entry.name] = TransferRecord(entry.name, entry.size_bytes, now_s)
@@ -476,6 +488,7 @@ class FtpClient:
 
     def _lose(self, entry: ManifestEntry) -> None:
         self.counters.bytes_lost += entry.size_bytes
+        self._given_up[entry.name] = entry.sha256
         self.records[entry.name].state = "failed"
 
     def _drop(self) -> None:
