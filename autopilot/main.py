@@ -3,6 +3,7 @@
     python -m autopilot.main --vehicle-id 1 --lockstep 127.0.0.1:41000 \
         --can-interface udp_loopback --can-channel 42001 \
         [--mission vehicle_1.waypoints] [--params vehicle_1.param] [--set NAME=VALUE ...]
+        [--fs-root vehicle_1_fs] [--transfer-log vehicle_1_transfers.csv]
 
 Every periodic task and its rate is in `task_table` below (ArduPilot's SCHED_TASK
 table): one screen says what the firmware runs and how often. Rates are parameters.
@@ -10,8 +11,10 @@ Each subsystem of the vehicle (`autopilot.vehicle`) contributes its own rows; th
 link adds one row per telemetry stream. Time comes only from the lockstep TICKs of the
 SITL world.
 
-Reads: TICKs (time, sensor readings), CAN frames from the ESCs, the mission file and
-the parameter file. Writes: CAN RawCommand frames, DONE frames, the parameter file.
+Reads: TICKs (time, sensor readings, optical modem frames), CAN frames from the ESCs, the
+mission file and the parameter file. Writes: CAN RawCommand frames, DONE frames (with the
+optical modem's frames), the parameter file; with an FTP root, files pulled from optical
+partners and the transfer log.
 """
 
 from __future__ import annotations
@@ -27,8 +30,10 @@ from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
 from autopilot.links.lockstep_client import LockstepClient
+from autopilot.links.optical_link import OpticalLink
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
+from autopilot.subsystems.bulk_transfer import BulkTransfer
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.mission_manager import vehicle_mission
 from autopilot.vehicle import Vehicle, belief
@@ -61,6 +66,9 @@ def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
         esc_monitor         ESC_MON_RATE_HZ     esc: which ESCs' status is overdue
         tlm_<message>       its stream rate     ground link: one per telemetry message
 
+    With an FTP root (--fs-root) the bulk subsystem adds its row optical_bulk, at
+    OPT_BULK_HZ, after the vehicle's own (autopilot.subsystems.bulk_transfer).
+
     The ground link's streams run at their default rates
     (autopilot.mavlink.telemetry.DEFAULT_STREAM_RATES_HZ); a ground station changes them
     with MAV_CMD_SET_MESSAGE_INTERVAL. A test holds this table to the rows built.
@@ -91,6 +99,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
     ap.add_argument("--coop-log", type=Path, default=None,
                     help="CSV of every coordination step (gamma, trigger value, broadcasts)")
+    ap.add_argument("--fs-root", type=Path, default=None,
+                    help="the vehicle's FTP root (survey/, upload/, received/); bulk transfers over the optical modem")
+    ap.add_argument("--transfer-log", type=Path, default=None,
+                    help="CSV of every optical file transfer event (start, resume, complete, verify_fail, lost)")
     return ap.parse_args(argv)
 
 
@@ -146,7 +158,17 @@ def main(argv: list[str] | None = None) -> int:
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **BUS_OPTIONS.get(args.can_interface, {}))
     can_port = CanBusPort(bus, CAN_SYNC_TIMEOUT_S)
     coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
-    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log)
+    transfer_log = open(args.transfer_log, "w", newline="") if args.transfer_log is not None else None
+    bulk = None
+    if args.fs_root is not None:
+        try:
+            bulk = BulkTransfer(params, OpticalLink(args.vehicle_id), args.fs_root,
+                                partner=lambda: vehicle.status().optical.partner_id, transfer_log=transfer_log)
+        except (ValueError, OSError) as exc:
+            print(f"autopilot {args.vehicle_id}: FTP root {args.fs_root}: {exc}", file=sys.stderr)
+            bus.shutdown()
+            return 2
+    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log, bulk=bulk)
     ground = None
     try:
         if not args.no_mavlink:
@@ -179,7 +201,8 @@ def main(argv: list[str] | None = None) -> int:
             scheduler.run(tick.t_us)
             if ground is not None:
                 ground.report()
-            client.done(tick.seq, can_port.tx_count, belief(vehicle.status()), vehicle.coordination.take_modem_frames())
+            client.done(tick.seq, can_port.tx_count, belief(vehicle.status()), vehicle.coordination.take_modem_frames(),
+                        bulk.take_optical_frames() if bulk is not None else ())
     except (ConnectionError, TimeoutError, ls.ProtocolError) as exc:
         log.warning("vehicle %d: lockstep ended: %s", args.vehicle_id, exc)
     except KeyboardInterrupt:
@@ -191,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
             ground.close()
         if coop_log is not None:
             coop_log.close()
+        if transfer_log is not None:
+            transfer_log.close()
     return 0
 
 

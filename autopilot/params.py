@@ -105,6 +105,18 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("OPT_LOCK_DBM", "dBm", -36.0, -90.0, 10.0,
       "Received optical power at or above which the beams count as aligned (just above the modem's sensitivity)"),
     P("OPT_UNLOCK_S", "s", 3.0, 0.0, 60.0, "Time the received power must stay below OPT_LOCK_DBM before the sweep restarts"),
+    # --- bulk data over the optical link (MAVLink FTP between optical partners) ------
+    P("OPT_BULK_HZ", "Hz", 20, 1, 400,
+      "Rate of the bulk-transfer task: optical link manager, FTP client and server, optical modem output"),
+    P("OPT_LINK_BPS", "bit/s", 1e6, 1e3, 1e9, "Bit rate of the optical modem (its datasheet): the bulk link's byte budget"),
+    P("OPT_LINK_FILL", "", 0.8, 0.05, 1.0,
+      "Fraction of OPT_LINK_BPS the bulk link fills (the rest: the modem's own framing and a margin)"),
+    P("OPT_LINK_WIN_S", "s", 0.5, 0.05, 10.0,
+      "The optical link to the partner is up while a frame from it was decoded within this window"),
+    P("OPT_KEEPALIVE_HZ", "Hz", 5.0, 0.5, 50.0,
+      "While a partner is scheduled, a HEARTBEAT goes over the optical link when nothing else went for 1/this"),
+    P("OPT_SYNC_S", "s", 5.0, 0.5, 600.0,
+      "Time between two readings of the partner's survey manifest while the optical link is up"),
 )
 del P
 

@@ -10,7 +10,8 @@ Subsystems, in the order their hooks run (each tick's input, then their task row
     esc           ESC command and monitor tasks
 
 and then any further subsystems given (a modem, an actuator on the CAN bus attached to the
-same `can` port, ...), in the order given: their rows follow the others in the task table.
+same `can` port, ...), in the order given: their rows follow the others in the task table;
+last, with an FTP root, the bulk transfers over the optical modem (`bulk`).
 Nothing outside reaches into a subsystem. The ground link (and anything else) reads
 `status()`, a frozen `VehicleStatus` of the vehicle as it is now, acts only through the
 `VehicleInterface` commands, each of which returns a `CommandResult` (accepted, or the
@@ -35,6 +36,7 @@ from autopilot.links.esc_link import EscLink
 from autopilot.params import ParamStore
 from autopilot.scheduler import Task
 from autopilot.subsystems.base import ACCEPTED, CommandResult, Outbox, Subsystem, VehicleEvent, refused
+from autopilot.subsystems.bulk_transfer import PARKED_HEAD, BulkStatus, BulkTransfer, OpticalHeadView
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.coordination import Coordination, CoordinationStatus
 from autopilot.subsystems.esc import EscOutput, EscStatus
@@ -54,6 +56,8 @@ class VehicleStatus:
     guidance: GuidanceStatus
     coordination: CoordinationStatus
     escs: EscStatus
+    bulk: BulkStatus = BulkStatus()            # bulk data over the optical link (none without it)
+    optical: OpticalHeadView = PARKED_HEAD     # the optical head (parked without beam alignment)
 
 
 class VehicleInterface(Protocol):
@@ -76,7 +80,8 @@ class VehicleInterface(Protocol):
 
 class Vehicle:
     def __init__(self, params: ParamStore, can: CanBusPort, acoustic: AcousticLink,
-                 coop_log: TextIO | None = None, extra_subsystems: Sequence[Subsystem] = ()) -> None:
+                 coop_log: TextIO | None = None, extra_subsystems: Sequence[Subsystem] = (),
+                 bulk: BulkTransfer | None = None) -> None:
         self._outbox = Outbox()
         self.can = can
         self.esc_link = EscLink(can.bus, params.get_int("CAN_NODE_ID"))
@@ -88,7 +93,8 @@ class Vehicle:
         self.esc = EscOutput(params, self.esc_link, self.guidance)
         self.subsystems: tuple[Subsystem, ...] = (
             self.can, self.navigation, self.mission, self.guidance, self.coordination, self.esc,
-            *extra_subsystems)
+            *extra_subsystems, *((bulk,) if bulk is not None else ()))
+        self.bulk = bulk
 
     # ------------------------------------------------------------ each tick
     def on_tick(self, tick: ls.Tick) -> None:
@@ -101,7 +107,8 @@ class Vehicle:
 
     def status(self) -> VehicleStatus:
         return VehicleStatus(self.mission.status(), self.navigation.status(), self.guidance.status(),
-                             self.coordination.status(), self.esc.status())
+                             self.coordination.status(), self.esc.status(),
+                             bulk=self.bulk.status() if self.bulk is not None else BulkStatus())
 
     def drain_outbox(self) -> tuple[VehicleEvent, ...]:
         return self._outbox.drain()
@@ -166,4 +173,9 @@ def belief(status: VehicleStatus) -> ls.Belief:
         path_length_m=m.path_length_m,
         cross_track_m=status.guidance.cross_track_m,
         mission_state=m.state,
+        files_completed=status.bulk.files_completed,
+        bytes_delivered=status.bulk.bytes_delivered,
+        bytes_corrupted=status.bulk.bytes_corrupted,
+        bytes_lost=status.bulk.bytes_lost,
+        resumes=status.bulk.resumes,
     )
