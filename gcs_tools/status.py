@@ -2,8 +2,8 @@
 
 Reads:  the vehicles' telemetry on --listen (default 127.0.0.1:14550, where every vehicle
         streams HEARTBEAT, GLOBAL_POSITION_INT, LOCAL_POSITION_NED, MISSION_CURRENT,
-        SYS_STATUS, STATUSTEXT, MEDUSA_COORD_STATE and MEDUSA_MODEM_STATUS at 1 Hz or faster),
-        signed or not.
+        SYS_STATUS, STATUSTEXT, MEDUSA_COORD_STATE, MEDUSA_MODEM_STATUS and
+        MEDUSA_OPTICAL_STATUS at 1 Hz or faster), signed or not.
 Writes: a table on stdout, redrawn every STATUS_REDRAW_S (or once, with --once); it never
         sends anything.
 Parameters: --vehicles, --listen, --once, --duration, --timeout, --signing-key,
@@ -41,6 +41,7 @@ STATUS_POLL_S = 0.1
 STATUS_TEXT_MAX_CHARS = 40
 CM_PER_M = 100.0
 UINT16_MAX = 65535
+BYTES_PER_KB = 1000.0
 _CLEAR_SCREEN = "\x1b[H\x1b[2J"
 
 
@@ -61,6 +62,11 @@ class _Telemetry:
     gamma: Optional[float] = None   # cooperative path progress (MEDUSA_COORD_STATE)
     modem_queue: Optional[int] = None  # acoustic modem transmit queue (MEDUSA_MODEM_STATUS)
     modem_dropped: Optional[int] = None
+    optical_partner: int | None = None  # optical head and bulk link (MEDUSA_OPTICAL_STATUS)
+    align_state: str | None = None
+    optical_link_up: bool | None = None
+    optical_power_dbm: float | None = None
+    bulk_rx_bytes: int | None = None
     kinds: set[str] = field(default_factory=set)
 
 
@@ -102,6 +108,11 @@ class FleetStatus:
             t.gamma = msg.gamma
         elif kind == "MEDUSA_MODEM_STATUS":
             t.modem_queue, t.modem_dropped = msg.tx_queue_len, msg.tx_dropped
+        elif kind == "MEDUSA_OPTICAL_STATUS":
+            t.optical_partner, t.optical_link_up, t.bulk_rx_bytes = msg.partner, bool(msg.link_up), msg.bytes_rx
+            state = mav.enums["MEDUSA_ALIGN_STATE"].get(msg.align_state)
+            t.align_state = state.name.removeprefix("MEDUSA_ALIGN_STATE_") if state else str(msg.align_state)
+            t.optical_power_dbm = msg.rx_power if math.isfinite(msg.rx_power) else None
         elif kind == "BAD_DATA":
             return False
         t.kinds.add(kind)
@@ -118,7 +129,7 @@ class FleetStatus:
     def table(self, now_s: float) -> str:
         head = (f"{'id':>3} {'lat_deg':>11} {'lon_deg':>11} {'north_m':>8} {'east_m':>8} "
                 f"{'speed_m_s':>9} {'item':>9} {'gamma':>7} {'modem_q':>7} {'armed':>7} {'state':>11} "
-                f"{'health':>6} {'age_s':>7}  text")
+                f"{'health':>6} {'optical':>11} {'link':>4} {'opt_dbm':>7} {'bulk_kB':>8} {'age_s':>7}  text")
         rows = [head]
         for sid, t in self.vehicles.items():
             if t.mission_seq is None:
@@ -132,13 +143,18 @@ class FleetStatus:
             armed = None if t.armed is None else ("ARMED" if t.armed else "disarmed")
             age = "no link" if t.heard_s is None else f"{now_s - t.heard_s:.1f}"
             text = (t.text or "")[:STATUS_TEXT_MAX_CHARS]
+            optical = None if t.optical_partner is None else (
+                f"{t.optical_partner}:{t.align_state}" if t.optical_partner else "none")
+            link = None if t.optical_link_up is None else ("up" if t.optical_link_up else "down")
+            bulk_kb = None if t.bulk_rx_bytes is None else t.bulk_rx_bytes / BYTES_PER_KB
             rows.append(" ".join([
                 f"{sid:>3}", _cell(t.lat_deg, ".7f", 11), _cell(t.lon_deg, ".7f", 11),
                 _cell(t.north_m, ".2f", 8), _cell(t.east_m, ".2f", 8),
                 _cell(t.speed_m_s, ".2f", 9), _cell(item, "", 9), _cell(t.gamma, ".4f", 7),
                 _cell(None if t.modem_queue is None else f"{t.modem_queue}/{t.modem_dropped}", "", 7),
                 _cell(armed, "", 7),
-                _cell(t.state, "", 11), _cell(t.health, "", 6), f"{age:>7}"]) + f"  {text}")
+                _cell(t.state, "", 11), _cell(t.health, "", 6), _cell(optical, "", 11), _cell(link, "", 4),
+                _cell(t.optical_power_dbm, ".1f", 7), _cell(bulk_kb, ".1f", 8), f"{age:>7}"]) + f"  {text}")
         return "\n".join(rows) + "\n"
 
 

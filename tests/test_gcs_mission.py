@@ -669,3 +669,24 @@ def test_fleet_status_table_without_telemetry_shows_dashes():
     row = status.table(0.0).splitlines()[1].split()
     assert row[0] == "5" and row[1] == "-" and "no" in row
     assert status.silent() == [5]
+
+
+def test_fleet_status_table_shows_the_optical_head_and_bulk_link():
+    status = FleetStatus([2, 3])
+    status.update(_from(2, mav.MAVLink_medusa_optical_status_message(
+        1000, 0.5, -31.54, 123_456, 0, 3, mav.MEDUSA_ALIGN_STATE_LOCKED, 1)), 1.0)
+    status.update(_from(3, mav.MAVLink_medusa_optical_status_message(
+        1000, 0.0, float("nan"), 0, 0, 0, mav.MEDUSA_ALIGN_STATE_IDLE, 0)), 1.0)
+    lines = status.table(1.5).splitlines()
+    head = lines[0].split()
+    rows = {line.split()[0]: dict(zip(head, line.split(), strict=False)) for line in lines[1:]}
+    assert [rows["2"][k] for k in ("optical", "link", "opt_dbm", "bulk_kB")] == ["3:LOCKED", "up", "-31.5", "123.5"]
+    assert [rows["3"][k] for k in ("optical", "link", "opt_dbm", "bulk_kB")] == ["none", "down", "-", "0.0"]
+    assert rows["2"]["age_s"] == "0.5"
+
+
+def _from(system_id: int, msg):
+    """``msg`` as a ground station receives it from vehicle ``system_id``."""
+    packer = mav.MAVLink(None, srcSystem=system_id, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+    (out,) = mav.MAVLink(None).parse_buffer(msg.pack(packer))
+    return out

@@ -36,7 +36,7 @@ def test_default_stream_rates_are_the_documented_ones():
     assert tm.DEFAULT_STREAM_RATES_HZ == {"HEARTBEAT": 1, "SYS_STATUS": 1, "ATTITUDE": 10,
                                           "LOCAL_POSITION_NED": 5, "GLOBAL_POSITION_INT": 5,
                                           "MISSION_CURRENT": 1, "MEDUSA_COORD_STATE": 1,
-                                          "MEDUSA_MODEM_STATUS": 1}
+                                          "MEDUSA_MODEM_STATUS": 1, "MEDUSA_OPTICAL_STATUS": 1}
     for name in tm.DEFAULT_STREAM_RATES_HZ:
         assert hasattr(mav, f"MAVLINK_MSG_ID_{name}")
 
@@ -232,3 +232,26 @@ def test_next_statustext_id_skips_zero():
 def test_statustext_rejects_bad_severity():
     with pytest.raises(ValueError):
         tm.statustext(99, "x")
+
+
+def test_optical_status_carries_the_head_its_partner_and_the_bulk_link():
+    m = roundtrip(tm.medusa_optical_status(snap(
+        optical_partner=2, pan_angle_rad=-1.25, optical_rx_power_dbm=-31.5,
+        align_state=mav.MEDUSA_ALIGN_STATE_LOCKED, optical_link_up=True, bulk_bytes_rx=123_456,
+        bulk_bytes_tx=7_890)))
+    assert (m.partner, m.align_state, m.link_up, m.bytes_rx, m.bytes_tx) == (
+        2, mav.MEDUSA_ALIGN_STATE_LOCKED, 1, 123_456, 7_890)
+    assert m.pan_angle == pytest.approx(-1.25) and m.rx_power == pytest.approx(-31.5)
+    assert m.time_boot_ms == 123_456
+
+
+def test_optical_status_without_a_partner_or_reading_is_idle_and_nan():
+    m = roundtrip(tm.medusa_optical_status(snap()))
+    assert (m.partner, m.align_state, m.link_up, m.bytes_rx, m.bytes_tx) == (
+        0, mav.MEDUSA_ALIGN_STATE_IDLE, 0, 0, 0)
+    assert math.isnan(m.rx_power)
+
+
+def test_optical_status_byte_counts_saturate_instead_of_raising():
+    m = roundtrip(tm.medusa_optical_status(snap(bulk_bytes_rx=1 << 40, bulk_bytes_tx=-3)))
+    assert (m.bytes_rx, m.bytes_tx) == (tm.UINT32_MODULUS - 1, 0)

@@ -103,6 +103,7 @@ class GroundLink:
             mav.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
             mav.MAVLINK_MSG_ID_MEDUSA_COORD_STATE: self._coord_state,
             mav.MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS: self._modem_status,
+            mav.MAVLINK_MSG_ID_MEDUSA_OPTICAL_STATUS: lambda: telemetry.medusa_optical_status(self.snapshot()),
         }
 
     # ------------------------------------------------------------ scheduler
@@ -208,6 +209,13 @@ class GroundLink:
             battery_current_A=status.escs.battery_current_A,
             escs_healthy=not escs_lost,
             comm_errors=self.endpoint.counters.rx_malformed,
+            optical_partner=status.optical.partner_id,
+            pan_angle_rad=status.optical.pan_angle_rad,
+            optical_rx_power_dbm=status.optical.rx_power_dbm,
+            align_state=status.optical.align_state,
+            optical_link_up=status.bulk.link_up,
+            bulk_bytes_rx=status.bulk.bytes_delivered,
+            bulk_bytes_tx=status.bulk.bytes_tx,
         )
 
     def _mission_state(self, status: VehicleStatus) -> int:

@@ -60,6 +60,7 @@ DEFAULT_STREAM_RATES_HZ: dict[str, float] = {
     "MISSION_CURRENT": 1.0,
     "MEDUSA_COORD_STATE": 1.0,   # the coordination state, for the ground station's view
     "MEDUSA_MODEM_STATUS": 1.0,  # the acoustic modem's queue and counters
+    "MEDUSA_OPTICAL_STATUS": 1.0,  # the optical head, its partner and the bulk link
 }
 
 # Wire type limits (properties of C integer types, not MAVLink numbers).
@@ -127,6 +128,13 @@ class VehicleSnapshot:
     load_pct: float = 0.0               # main loop usage
     comm_errors: int = 0                # e.g. the MAVLink endpoint's malformed frame count
     comm_drop_rate_pct: float = 0.0
+    optical_partner: int = 0            # system id of the scheduled optical partner; 0 = none
+    pan_angle_rad: float = 0.0          # optical head's pan axis from the bow, + to starboard
+    optical_rx_power_dbm: float = math.nan  # photodiode reading; NaN before the first
+    align_state: int = _mav.MEDUSA_ALIGN_STATE_IDLE  # MEDUSA_ALIGN_STATE_*
+    optical_link_up: bool = False       # frames from the partner decode over the optical link
+    bulk_bytes_rx: int = 0              # bulk data received and verified since boot
+    bulk_bytes_tx: int = 0              # bulk data served to optical partners since boot
 
 
 def derive_system_status(armed: bool, mission_active: bool, critical: bool, mav: ModuleType | None = None) -> int:
@@ -328,6 +336,17 @@ def autopilot_version(system_id: int, capabilities: int, mav: ModuleType | None 
     return _encoder(mav).autopilot_version_encode(
         required_capabilities(mav) | capabilities, firmware_version(mav), 0, 0, 0,
         no_hash, no_hash, no_hash, 0, 0, system_id)
+
+
+def medusa_optical_status(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
+    """MEDUSA_OPTICAL_STATUS: the optical head (pan angle, power, alignment state), its
+    partner and the bulk link (up, bytes moved; counts saturate at the uint32 limit)."""
+    mav = mav or load()
+    return _encoder(mav).medusa_optical_status_encode(
+        _time_boot_ms(snap), float(snap.pan_angle_rad), float(snap.optical_rx_power_dbm),
+        _clamp(snap.bulk_bytes_rx, 0, UINT32_MODULUS - 1), _clamp(snap.bulk_bytes_tx, 0, UINT32_MODULUS - 1),
+        _clamp(snap.optical_partner, 0, _BYTE_MAX), _clamp(snap.align_state, 0, _BYTE_MAX),
+        int(bool(snap.optical_link_up)))
 
 
 def next_statustext_id(previous: int) -> int:
