@@ -13,6 +13,9 @@ writes the run folder DIR:
     vehicle_<i>.csv             truth and the autopilot's belief, side by side
     vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
     optical.csv                 per optical pair and log instant (with the optical link on)
+    vehicle_<i>_transfers.csv   files vehicle i pulled over the optical link: start, resume,
+                                complete, verify_fail, lost (with the optical link on)
+    vehicle_<i>_fs/             vehicle i's FTP root (survey/, upload/, received/from_<j>/)
     vehicle_<i>_autopilot.log   the autopilot process's own output
     missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
 
@@ -120,6 +123,10 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
         cmd += ["--signing-key", str(key_file)]
     if mission is not None:
         cmd += ["--mission", str(mission)]
+    if scenario.optical.enabled:
+        fs_root = out_dir / f"vehicle_{vehicle_id}_fs"
+        fs_root.mkdir(parents=True, exist_ok=True)
+        cmd += ["--fs-root", str(fs_root), "--transfer-log", str(out_dir / f"vehicle_{vehicle_id}_transfers.csv")]
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
     logf = open(out_dir / f"vehicle_{vehicle_id}_autopilot.log", "w")
