@@ -3,6 +3,7 @@
     python -m autopilot.main --vehicle-id 1 --lockstep 127.0.0.1:41000 \
         --can-interface udp_loopback --can-channel 42001 \
         [--mission vehicle_1.waypoints] [--params vehicle_1.param] [--set NAME=VALUE ...]
+        [--fs-root vehicle_1_fs]
 
 Every periodic task and its rate is in `task_table` below (ArduPilot's SCHED_TASK
 table): one screen says what the firmware runs and how often. Rates are parameters.
@@ -10,8 +11,13 @@ Each subsystem of the vehicle (`autopilot.vehicle`) contributes its own rows; th
 link adds one row per telemetry stream. Time comes only from the lockstep TICKs of the
 SITL world.
 
+With ``--fs-root DIR`` the vehicle has a file system: the ground link serves DIR over MAVLink
+FTP (uploads only under ``upload/``) and the survey recorder writes its files under
+``DIR/survey/``.
+
 Reads: TICKs (time, sensor readings), CAN frames from the ESCs, the mission file and
-the parameter file. Writes: CAN RawCommand frames, DONE frames, the parameter file.
+the parameter file. Writes: CAN RawCommand frames, DONE frames, the parameter file, the
+survey files.
 """
 
 from __future__ import annotations
@@ -26,11 +32,13 @@ import can
 from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
+from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.links.lockstep_client import LockstepClient
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.mission_manager import vehicle_mission
+from autopilot.subsystems.survey_recorder import SurveyRecorder
 from autopilot.vehicle import Vehicle, belief
 from messages import lockstep as ls
 from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
@@ -49,6 +57,9 @@ BUS_OPTIONS: dict[str, dict[str, bool]] = {
     "udp_loopback": {"sim_time": True, "drop_own_in_kernel": True},
     "virtual": {"preserve_timestamps": True},
 }
+#: The FTP root's upload area, and where the ground puts the neighbours' paths in it.
+UPLOAD_DIR = "upload"
+UPLOAD_PATHS_DIR = "paths"
 
 
 def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
@@ -59,6 +70,7 @@ def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
         etc_check           ETC_CHECK_HZ        coordination: broadcast gamma when the trigger fires
         esc_command         ESC_CMD_RATE_HZ     esc: RawCommand with the last control output
         esc_monitor         ESC_MON_RATE_HZ     esc: which ESCs' status is overdue
+        survey_record       SURVEY_PING_HZ      survey (with --fs-root): one side-scan record
         tlm_<message>       its stream rate     ground link: one per telemetry message
 
     The ground link's streams run at their default rates
@@ -91,6 +103,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
     ap.add_argument("--coop-log", type=Path, default=None,
                     help="CSV of every coordination step (gamma, trigger value, broadcasts)")
+    ap.add_argument("--fs-root", type=Path, default=None,
+                    help="the vehicle's file system: served over MAVLink FTP, survey data under survey/")
     return ap.parse_args(argv)
 
 
@@ -139,6 +153,13 @@ def main(argv: list[str] | None = None) -> int:
         mission_items = read_wpl(args.mission) if args.mission is not None else None
         signing_key = read_signing_key(args.signing_key)
         gcs_address = _address(args.gcs)
+        extra_subsystems = []
+        recorder = None
+        if args.fs_root is not None:
+            (args.fs_root / UPLOAD_DIR / UPLOAD_PATHS_DIR).mkdir(parents=True, exist_ok=True)
+            # The vehicle is built below; the recorder reads its status only once ticks run.
+            recorder = SurveyRecorder(params, args.vehicle_id, args.fs_root, lambda: vehicle.status())
+            extra_subsystems.append(recorder)
     except (ValueError, OSError) as exc:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
         return 2
@@ -146,14 +167,16 @@ def main(argv: list[str] | None = None) -> int:
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **BUS_OPTIONS.get(args.can_interface, {}))
     can_port = CanBusPort(bus, CAN_SYNC_TIMEOUT_S)
     coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
-    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log)
+    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log, extra_subsystems)
     ground = None
     try:
         if not args.no_mavlink:
             port = args.mavlink_port if args.mavlink_port is not None else VEHICLE_PORT_BASE + args.vehicle_id
             endpoint = MavlinkEndpoint(args.vehicle_id, bind_address=(LOOPBACK, port), gcs_address=gcs_address,
                                        signing_key=signing_key, tlog_path=args.tlog)
-            ground = GroundLink(vehicle, params, endpoint, origin)
+            services = [FtpServer(args.vehicle_id, endpoint.component_id, args.fs_root, (UPLOAD_DIR,))] \
+                if args.fs_root is not None else []
+            ground = GroundLink(vehicle, params, endpoint, origin, services)
         if mission_items is not None:
             vehicle.load_mission(vehicle_mission(mission_items, origin, params["MIS_SPEED_M_S"]))
             if ground is not None:
@@ -191,6 +214,8 @@ def main(argv: list[str] | None = None) -> int:
             ground.close()
         if coop_log is not None:
             coop_log.close()
+        if recorder is not None:
+            recorder.close()
     return 0
 
 

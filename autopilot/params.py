@@ -105,6 +105,13 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("OPT_LOCK_DBM", "dBm", -36.0, -90.0, 10.0,
       "Received optical power at or above which the beams count as aligned (just above the modem's sensitivity)"),
     P("OPT_UNLOCK_S", "s", 3.0, 0.0, 60.0, "Time the received power must stay below OPT_LOCK_DBM before the sweep restarts"),
+    # --- survey payload: simulated side-scan records in the FTP root -----------------
+    P("SURVEY_RATE_B_S", "B/s", 4000.0, 100.0, 200000.0,
+      "Survey data rate while the mission runs, bytes per second (far beyond the 500 bit/s acoustic link)"),
+    P("SURVEY_PING_HZ", "Hz", 10, 1, 50,
+      "Side-scan ping rate: one record of SURVEY_RATE_B_S / SURVEY_PING_HZ bytes each"),
+    P("SURVEY_FILE_S", "s", 30.0, 1.0, 3600.0,
+      "Recording time per survey file: then it is closed and listed in the manifest"),
 )
 del P
 

@@ -29,6 +29,8 @@ from .vehicle_rig import CRUISE_M_S, VehicleRig, mission_items
 mav = load()
 VEHICLE_TASKS = [("control", "CTRL_RATE_HZ"), ("etc_check", "ETC_CHECK_HZ"),
                  ("esc_command", "ESC_CMD_RATE_HZ"), ("esc_monitor", "ESC_MON_RATE_HZ")]
+#: Rows of the subsystems autopilot.main adds only with an option, documented after those.
+OPTIONAL_TASKS = [("survey_record", "SURVEY_PING_HZ")]
 
 
 @pytest.fixture
@@ -76,8 +78,8 @@ def test_task_rates_follow_their_parameters(buses):
 
 def test_task_table_docstring_is_the_table_that_runs(rig):
     documented = re.findall(r"^\s+(\w+)\s+([A-Z][A-Z_]*_HZ)\s", task_table.__doc__, re.MULTILINE)
-    assert documented == VEHICLE_TASKS
-    assert all(t.name.startswith("tlm_") for t in rig.scheduler.tasks[len(documented):])
+    assert documented == VEHICLE_TASKS + OPTIONAL_TASKS
+    assert all(t.name.startswith("tlm_") for t in rig.scheduler.tasks[len(VEHICLE_TASKS):])
     assert "tlm_<message>" in task_table.__doc__
 
 

@@ -76,8 +76,9 @@ def make_params(overrides: dict[str, float] | None = None) -> ParamStore:
 
 class VehicleRig:
     def __init__(self, autopilot_bus, world_bus, overrides: dict[str, float] | None = None,
-                 extra_subsystems=(), ground: bool = True) -> None:
-        self.params = make_params(overrides)
+                 extra_subsystems=(), ground: bool = True, params: ParamStore | None = None) -> None:
+        # params: a store the extra subsystems already hold (else one from the overrides)
+        self.params = params if params is not None else make_params(overrides)
         self.autopilot_bus = autopilot_bus
         self.world = CanWorld(world_bus)
         self.can = CanBusPort(autopilot_bus, DELIVERY_GUARD_S)

@@ -115,6 +115,9 @@ from autopilot.mavlink.ftp_wire import (
     nak_data,
     seq_after,
 )
+from messages.dialect import load
+
+_mav = load()
 
 #: Sessions open at once, over all requesters (ArduPilot has a handful; a vehicle serves
 #: the ground station and one or two optical neighbours).
@@ -131,6 +134,8 @@ BURST_MAX_PACKETS = 200
 #: Largest file an upload may make (a path file or a plan is a few kB).
 MAX_UPLOAD_FILE_BYTES = 16 * 1024 * 1024
 
+#: The one message type the server takes.
+FTP_MESSAGE_TYPE = _mav.MAVLink_file_transfer_protocol_message.msgname
 #: MAV_COMP_ID_ALL: a request to every component of our system.
 COMPONENT_ALL = 0
 MAVLINK_ID_MAX = 255
@@ -240,6 +245,11 @@ class FtpServer:
     @property
     def open_sessions(self) -> int:
         return len(self._sessions)
+
+    @staticmethod
+    def accepts(msg_type: str) -> bool:
+        """Whether messages of ``msg_type`` are the server's (the ground link's MavlinkService)."""
+        return msg_type == FTP_MESSAGE_TYPE
 
     @property
     def bursting(self) -> bool:
