@@ -12,18 +12,20 @@ Commands:
   arm | disarm | mission-start | pause | resume --vehicle ID           standard commands
   param set NAME VALUE | get NAME | save FILE | load FILE  --vehicle ID
   status --vehicles 1,2,3 [--once] [--duration S] [--listen HOST:PORT] live telemetry table
+  ftp-ls [PATH] | ftp-get REMOTE LOCAL | ftp-put LOCAL REMOTE  --vehicle ID
+                                                       MAVLink FTP (pymavlink's mavftp)
 Common options: --host 127.0.0.1 --port-base 14600 (vehicle i at port-base + i, udpout)
   --timeout S (budget of one protocol step) --signing-key HEX|FILE --source-system 255.
 
 Reads:  QGC WPL 110 mission files, MAVProxy ``.param`` files, the vehicles' MAVLink replies,
-        telemetry on --listen (default 127.0.0.1:14550).
-Writes: mission files (plan, download --out), ``.param`` files (param save), results and
-        tables on stdout, errors on stderr.  Exit 0 on success, 1 when a vehicle does not
+        telemetry on --listen (default 127.0.0.1:14550), local files to upload (ftp-put).
+Writes: mission files (plan, download --out), ``.param`` files (param save), files fetched
+        (ftp-get), results and tables on stdout, errors on stderr.  Exit 0 on success, 1 when a vehicle does not
         answer, refuses or holds something else than was sent, 2 on bad input.
 Parameters: the command-line options; defaults are the DEFAULT_* constants below and the
         stack's own (ports in messages.ports, origin in messages.geodesy).
 
-The protocols are gcs_tools.client (mission, param, command); the status view is
+The protocols are gcs_tools.client (mission, param, command, ftp); the status view is
 gcs_tools.status and the option types gcs_tools.cli_args.  This is a ground tool:
 wall-clock waits are fine.
 """
@@ -43,6 +45,7 @@ from gcs_tools import cli_args as arg
 from gcs_tools.cli_args import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError
 from gcs_tools.client.command import coop_start_results, fleet_start_time_s, send_command
 from gcs_tools.client.core import DEFAULT_SOURCE_SYSTEM, DEFAULT_TIMEOUT_S, GcsError, enum_name, vehicle_connection
+from gcs_tools.client.ftp import VehicleFtp
 from gcs_tools.client.mission import clear_mission, download_mission, upload_mission, verify_mission
 from gcs_tools.client.param import ParamValue, fetch_params, get_param, param_equal, set_param, values_of
 from gcs_tools.status import DEFAULT_LISTEN, run_status
@@ -161,6 +164,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="print one table once every vehicle is heard (exit 1 naming the silent ones at --timeout)")
     p.add_argument("--duration", type=arg.positive, help="stop after this long, s")
     p.set_defaults(func=run_status)
+
+    p = sub.add_parser("ftp-ls", parents=[one], help="list a directory of the vehicle's file system (MAVLink FTP)")
+    p.add_argument("path", nargs="?", default="/", help="remote directory (default %(default)s, the root)")
+    p.set_defaults(func=_cmd_ftp_ls)
+    p = sub.add_parser("ftp-get", parents=[one], help="fetch a file from the vehicle (MAVLink FTP burst reads)")
+    p.add_argument("remote")
+    p.add_argument("local")
+    p.set_defaults(func=_cmd_ftp_get)
+    p = sub.add_parser("ftp-put", parents=[one], help="upload a file to the vehicle (only under upload/)")
+    p.add_argument("local")
+    p.add_argument("remote")
+    p.set_defaults(func=_cmd_ftp_put)
     return parser
 
 
@@ -354,6 +369,38 @@ def _cmd_param_load(args: argparse.Namespace) -> int:
         print(f"{PROG}: {line}", file=sys.stderr)
     return EXIT_FAILURE if failures else EXIT_OK
 
+
+
+def _cmd_ftp_ls(args: argparse.Namespace) -> int:
+    with _vehicle_link(args, args.vehicle) as conn:
+        entries = VehicleFtp(conn, args.vehicle, args.timeout).list(args.path)
+    for e in entries:
+        print(f"{'<dir>' if e.is_dir else e.size_bytes:>12}  {e.name}{'/' if e.is_dir else ''}")
+    return EXIT_OK
+
+
+def _cmd_ftp_get(args: argparse.Namespace) -> int:
+    local = Path(args.local)
+    if local.is_dir():
+        local = local / Path(args.remote).name
+    if not local.parent.is_dir():
+        raise UsageError(f"{args.local}: no such local directory {local.parent}")
+    with _vehicle_link(args, args.vehicle) as conn:
+        try:
+            size = VehicleFtp(conn, args.vehicle, args.timeout).get(args.remote, local)
+        except OSError as exc:
+            raise UsageError(f"cannot write {local}: {exc}") from None
+    print(f"vehicle {args.vehicle}: {args.remote} -> {local} ({size} bytes)")
+    return EXIT_OK
+
+
+def _cmd_ftp_put(args: argparse.Namespace) -> int:
+    if not os.path.isfile(args.local):
+        raise UsageError(f"{args.local}: no such file")
+    with _vehicle_link(args, args.vehicle) as conn:
+        size = VehicleFtp(conn, args.vehicle, args.timeout).put(Path(args.local), args.remote)
+    print(f"vehicle {args.vehicle}: {args.local} -> {args.remote} ({size} bytes)")
+    return EXIT_OK
 
 
 # --------------------------------------------------------------------------- main
