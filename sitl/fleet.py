@@ -14,10 +14,15 @@ writes the run folder DIR:
     vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
     optical.csv                 per optical pair and log instant (with the optical link on)
     vehicle_<i>_autopilot.log   the autopilot process's own output
+    vehicle_<i>_fs/             the vehicle's file system (--fs-root), served over MAVLink FTP:
+                                survey/ (its survey files and manifest), upload/ (what the
+                                ground put there: optical_plan.txt, paths/vehicle_<j>.waypoints)
     missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
+    missions/vehicle_<i>_optical_plan.txt   the optical plan the ground uploads (optical link on)
 
 Ports (all on 127.0.0.1): vehicle i's CAN bus is UDP `can_port_base + i` (sniff it with
-`python -m gcs_tools.candump <port>`); the lockstep server takes a free TCP port.
+`python -m gcs_tools.candump <port>`); its MAVLink is UDP `mavlink_port_base + i` (its files:
+`python -m gcs_tools.mission ftp-ls / --vehicle i`); the lockstep server takes a free TCP port.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ from messages.wpl import read_wpl
 from sitl.acoustic.network import AcousticNetwork
 from sitl.dynamics import medusa
 from sitl.fleet_report import ProcessMetrics, build_report, measure_processes, summary_table, write_report
-from sitl.ground_setup import GroundSetup
+from sitl.ground_setup import GroundSetup, optical_uploads
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.path_geometry import ReferencePath, reference_path
 from sitl.run_log import RunLog
@@ -120,6 +125,9 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
         cmd += ["--signing-key", str(key_file)]
     if mission is not None:
         cmd += ["--mission", str(mission)]
+    fs_root = out_dir / f"vehicle_{vehicle_id}_fs"
+    fs_root.mkdir(parents=True, exist_ok=True)
+    cmd += ["--fs-root", str(fs_root)]
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
     logf = open(out_dir / f"vehicle_{vehicle_id}_autopilot.log", "w")
@@ -181,6 +189,9 @@ class Fleet:
         if sc.gcs_port:
             self.say(f"fleet: telemetry of every vehicle also goes to udp {LOOPBACK_HOST}:{sc.gcs_port} "
                      f"(a ground station listening there sees them all, by system id)")
+        if sc.optical.enabled and not self.uploads:
+            self.say("fleet: warning: no ground setup (missions at boot or none), so no optical plan and no "
+                     "partners' paths are uploaded; put them with gcs_tools.mission ftp-put")
         self._accept_autopilots()
 
     def _accept_autopilots(self) -> None:
@@ -226,7 +237,8 @@ class Fleet:
         world = self.world
         # One formation speed for the fleet: the cruise speed over the mean path length.
         lengths = [p.length_m for p in self.paths]
-        setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)))
+        files = optical_uploads(sc.vehicles, self.uploads, self.out_dir / "missions") if sc.optical.enabled else {}
+        setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)), files)
         world.pacer = Pacer(sc.setup_speedup)
         setup.start()
         start_us = round(sc.coop_start_s * US_PER_S)

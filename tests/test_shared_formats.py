@@ -29,6 +29,6 @@ def test_the_ground_tool_loads_no_autopilot_code(module):
 
 
 @pytest.mark.parametrize("module", ["messages.wpl", "messages.param_file", "messages.geodesy",
-                                    "messages.survey_record"])
+                                    "messages.optical_plan", "messages.survey_record"])
 def test_a_shared_format_depends_on_no_part_of_the_stack(module):
     assert _stack_modules_after_import(module) == []
