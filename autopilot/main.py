@@ -11,6 +11,10 @@ Each subsystem of the vehicle (`autopilot.vehicle`) contributes its own rows; th
 link adds one row per telemetry stream. Time comes only from the lockstep TICKs of the
 SITL world.
 
+With ``--fs-root DIR`` the vehicle has a file system: the ground link serves DIR over MAVLink
+FTP (uploads only under ``upload/``) and the survey recorder writes its files under
+``DIR/survey/``.
+
 Reads: TICKs (time, sensor readings, optical modem frames), CAN frames from the ESCs, the
 mission file and the parameter file. Writes: CAN RawCommand frames, DONE frames (with the
 optical modem's frames), the parameter file; with an FTP root, files pulled from optical
@@ -29,6 +33,7 @@ import can
 from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.ground_link import GroundLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
+from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.links.lockstep_client import LockstepClient
 from autopilot.links.optical_link import OpticalLink
 from autopilot.params import ParamError, ParamStore
@@ -36,6 +41,7 @@ from autopilot.scheduler import US_PER_S, Scheduler, Task
 from autopilot.subsystems.bulk_transfer import BulkTransfer
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.mission_manager import vehicle_mission
+from autopilot.subsystems.survey_recorder import SurveyRecorder
 from autopilot.vehicle import Vehicle, belief
 from messages import lockstep as ls
 from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
@@ -54,6 +60,9 @@ BUS_OPTIONS: dict[str, dict[str, bool]] = {
     "udp_loopback": {"sim_time": True, "drop_own_in_kernel": True},
     "virtual": {"preserve_timestamps": True},
 }
+#: The FTP root's upload area, and where the ground puts the neighbours' paths in it.
+UPLOAD_DIR = "upload"
+UPLOAD_PATHS_DIR = "paths"
 
 
 def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
@@ -64,6 +73,7 @@ def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
         etc_check           ETC_CHECK_HZ        coordination: broadcast gamma when the trigger fires
         esc_command         ESC_CMD_RATE_HZ     esc: RawCommand with the last control output
         esc_monitor         ESC_MON_RATE_HZ     esc: which ESCs' status is overdue
+        survey_record       SURVEY_PING_HZ      survey (with --fs-root): one side-scan record
         tlm_<message>       its stream rate     ground link: one per telemetry message
 
     With an FTP root (--fs-root) the bulk subsystem adds its row optical_bulk, at
@@ -151,6 +161,13 @@ def main(argv: list[str] | None = None) -> int:
         mission_items = read_wpl(args.mission) if args.mission is not None else None
         signing_key = read_signing_key(args.signing_key)
         gcs_address = _address(args.gcs)
+        extra_subsystems = []
+        recorder = None
+        if args.fs_root is not None:
+            (args.fs_root / UPLOAD_DIR / UPLOAD_PATHS_DIR).mkdir(parents=True, exist_ok=True)
+            # The vehicle is built below; the recorder reads its status only once ticks run.
+            recorder = SurveyRecorder(params, args.vehicle_id, args.fs_root, lambda: vehicle.status())
+            extra_subsystems.append(recorder)
     except (ValueError, OSError) as exc:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)
         return 2
@@ -168,14 +185,16 @@ def main(argv: list[str] | None = None) -> int:
             print(f"autopilot {args.vehicle_id}: FTP root {args.fs_root}: {exc}", file=sys.stderr)
             bus.shutdown()
             return 2
-    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log, bulk=bulk)
+    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log, extra_subsystems, bulk=bulk)
     ground = None
     try:
         if not args.no_mavlink:
             port = args.mavlink_port if args.mavlink_port is not None else VEHICLE_PORT_BASE + args.vehicle_id
             endpoint = MavlinkEndpoint(args.vehicle_id, bind_address=(LOOPBACK, port), gcs_address=gcs_address,
                                        signing_key=signing_key, tlog_path=args.tlog)
-            ground = GroundLink(vehicle, params, endpoint, origin)
+            services = [FtpServer(args.vehicle_id, endpoint.component_id, args.fs_root, (UPLOAD_DIR,))] \
+                if args.fs_root is not None else []
+            ground = GroundLink(vehicle, params, endpoint, origin, services)
         if mission_items is not None:
             vehicle.load_mission(vehicle_mission(mission_items, origin, params["MIS_SPEED_M_S"]))
             if ground is not None:
@@ -216,6 +235,8 @@ def main(argv: list[str] | None = None) -> int:
             coop_log.close()
         if transfer_log is not None:
             transfer_log.close()
+        if recorder is not None:
+            recorder.close()
     return 0
 
 

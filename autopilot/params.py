@@ -117,6 +117,13 @@ PARAMETERS: tuple[ParamDef, ...] = (
       "While a partner is scheduled, a HEARTBEAT goes over the optical link when nothing else went for 1/this"),
     P("OPT_SYNC_S", "s", 5.0, 0.5, 600.0,
       "Time between two readings of the partner's survey manifest while the optical link is up"),
+    # --- survey payload: simulated side-scan records in the FTP root -----------------
+    P("SURVEY_RATE_B_S", "B/s", 4000.0, 100.0, 200000.0,
+      "Survey data rate while the mission runs, bytes per second (far beyond the 500 bit/s acoustic link)"),
+    P("SURVEY_PING_HZ", "Hz", 10, 1, 50,
+      "Side-scan ping rate: one record of SURVEY_RATE_B_S / SURVEY_PING_HZ bytes each"),
+    P("SURVEY_FILE_S", "s", 30.0, 1.0, 3600.0,
+      "Recording time per survey file: then it is closed and listed in the manifest"),
 )
 del P
 
