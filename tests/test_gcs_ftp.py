@@ -62,9 +62,9 @@ def test_ftp_put_makes_the_missing_directory_under_upload(vehicle, tmp_path):
 @pytest.mark.parametrize("argv, refusal", [
     (["ftp-put", "{local}", "/survey/evil.bin"], "FileProtected"),
     (["ftp-put", "{local}", "/../evil.bin"], "FileProtected"),
-    (["ftp-get", "/../secret.txt", "{out}"], "FileProtected"),
+    (["ftp-get", "/../secret.txt", "{out}"], "ftp get /../secret.txt: FileProtected"),
     (["ftp-ls", "/../"], "FileProtected"),
-    (["ftp-get", "/survey/none.bin", "{out}"], "no such file"),
+    (["ftp-get", "/survey/none.bin", "{out}"], "ftp get /survey/none.bin: FileNotFound"),
 ])
 def test_refusals_exit_1_naming_the_refusal(vehicle, tmp_path, capsys, argv, refusal):
     local = tmp_path / "evil.bin"

@@ -114,12 +114,15 @@ class VehicleFtp:
         for e in self.list(str(p.parent)):
             if e.name == p.name and not e.is_dir:
                 return e.size_bytes
-        raise FtpRemoteError(f"vehicle {self.system_id}: ftp get {remote}: no such file",
-                             mavftp.FtpError.FileNotFound)
+        raise FtpRemoteError(f"vehicle {self.system_id}: ftp: no file {remote}", mavftp.FtpError.FileNotFound)
 
     def get(self, remote: str, local: Path) -> int:
         """Fetch ``remote`` into ``local`` with burst reads; returns the bytes written."""
-        size = self.size_of(remote)
+        try:
+            size = self.size_of(remote)
+        except FtpRemoteError as exc:  # say what was asked, not the listing it took
+            raise FtpRemoteError(f"vehicle {self.system_id}: ftp get {remote}: {_error_name(exc.code)}",
+                                 exc.code) from None
         self._check(self.ftp.cmd_get([remote, str(local)]), f"get {remote}")
         self._check(self.ftp.process_ftp_reply("get", timeout=self._budget_s(size)), f"get {remote}")
         return os.path.getsize(local)
