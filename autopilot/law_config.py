@@ -10,34 +10,48 @@ Reads: a `ParamStore`. Writes: nothing; returns gain and trigger objects.
 
 from __future__ import annotations
 
-import math
-
 from autopilot.control import inner_loops, path_following
-from autopilot.control.vehicle_model import VehicleModel
+from autopilot.control.vehicle_model import HARDWARE_TOP_SPEED_M_S, VehicleModel
 from autopilot.coop.coordination import CoordinationParams
 from autopilot.coop.triggers import StateTrigger, TimeTrigger
 from autopilot.params import ParamStore
 
+_DEFAULT_MODEL = VehicleModel()
+
 
 def surge_gains(p: ParamStore) -> inner_loops.SurgePiGains:
+    """SPD_KP, SPD_KI and the surge force limit SPD_FMAX_N (declared at most the thrusters' 72 N)."""
     return inner_loops.SurgePiGains(kp_N_s_m=p["SPD_KP"], ki_N_m=p["SPD_KI"], output_limit_N=p["SPD_FMAX_N"])
 
 
+def yaw_lqr_weights(p: ParamStore) -> inner_loops.YawLqrWeights:
+    return inner_loops.YawLqrWeights(sway_s2_m2=p["YAW_Q_V"], yaw_rate_s2_rad2=p["YAW_Q_R"],
+                                     integral_1_rad2=p["YAW_Q_INT"], torque_1_N2_m2=p["YAW_R_N"])
+
+
 def yaw_rate_controller(p: ParamStore, model: VehicleModel) -> inner_loops.YawRateLqr:
-    weights = inner_loops.YawLqrWeights(sway_s2_m2=p["YAW_Q_V"], yaw_rate_s2_rad2=p["YAW_Q_R"],
-                                        integral_1_rad2=p["YAW_Q_INT"], torque_1_N2_m2=p["YAW_R_N"])
-    gains = inner_loops.design_yaw_rate_lqr(model, p["YAW_CRUISE_M_S"], weights)
-    return inner_loops.YawRateLqr(gains, model, output_limit_N_m=p["YAW_TMAX_NM"])
+    """The yaw-rate LQR scheduled over 0 to the hardware's top speed, YAW_SCHED_DU_M_S apart at most."""
+    speeds_m_s = inner_loops.schedule_speeds_m_s(HARDWARE_TOP_SPEED_M_S, p["YAW_SCHED_DU_M_S"])
+    schedule = inner_loops.design_yaw_rate_schedule(model, speeds_m_s, yaw_lqr_weights(p))
+    return inner_loops.YawRateLqr(schedule, model, output_limit_N_m=p["YAW_TMAX_NM"])
 
 
 def lapierre_gains(p: ParamStore) -> path_following.LapierreGains:
-    return path_following.LapierreGains(k1=p["PF_K1"], k2=p["PF_K2"], k3=p["PF_K3"],
-                                        theta_a_rad=p["PF_THETA_A_RAD"], k_delta=p["PF_K_DELTA"])
+    return path_following.LapierreGains(k1_1_s=p["PF_K1"], k2_1_s=p["PF_K2"], gamma_1_m2=p["PF_GAMMA"],
+                                        theta_a_rad=p["PF_THETA_A_RAD"], k_delta_1_m=p["PF_K_DELTA"])
 
 
-def speed_reference_limits_m_s(p: ParamStore) -> tuple[float, float]:
-    """(min, max) surge speed reference the guidance may hand the surge loop, m/s."""
-    return 0.0, math.inf
+def speed_reference_limits_m_s(p: ParamStore, model: VehicleModel | None = None) -> tuple[float, float]:
+    """(min, max) surge speed reference the guidance may hand the surge loop, m/s.
+
+    Never backwards (0), and at most both SPD_REF_MAX_M_S (the real vehicles' 1.5 m/s clamp)
+    and the speed that the surge force limit SPD_FMAX_N holds against the hull's drag (1.48 m/s
+    for 60 N): a reference above that would sit the surge loop on its limit and never be met.
+    ``model`` is the firmware's hull model (the vehicle's own; by default the MEDUSA one).
+    """
+    hull = _DEFAULT_MODEL if model is None else model
+    held_m_s = hull.surge_speed_held_m_s(p["SPD_FMAX_N"])
+    return 0.0, min(p["SPD_REF_MAX_M_S"], held_m_s)
 
 
 def coordination_params(p: ParamStore, u_L_per_s: float, path_length_m: float) -> CoordinationParams:

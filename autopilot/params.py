@@ -1,10 +1,18 @@
 """The autopilot's declared parameters: each one declared once, here.
 
 Every parameter has a name (at most 16 characters, the MAVLink PARAM_VALUE limit), a
-unit, a default, an allowed range and a description. The parameter table served over
+unit, a default, an allowed range, a description, and says whether it only takes effect
+at the next start (``reboot_required``: task rates, identities, boot behaviour; the
+parameter server then tells the ground station so). The parameter table served over
 MAVLink, the `.param` files and the docs are all derived from `PARAMETERS`; nothing
 else declares a tunable number. Values persist per vehicle in a MAVProxy-style
 `.param` file ("NAME value" per line), which MAVProxy's `param load` also reads.
+
+Limits the hardware sets are not declared here but derived from the thruster geometry
+and the firmware's hull model (`autopilot.control.vehicle_model`): the surge-force and
+yaw-torque limits and the speed parameters may only be set at or below them. Their
+declared maxima are the derived values rounded down to LIMIT_RESOLUTION, so that a ground
+station can type the maximum.
 
 Reads: the persisted `.param` file at start. Writes: that file on every accepted set.
 """
@@ -17,7 +25,28 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator
 
+from autopilot.control.vehicle_model import (
+    HARDWARE_SURGE_FORCE_N,
+    HARDWARE_TOP_SPEED_M_S,
+    HARDWARE_YAW_TORQUE_N_M,
+)
+
 PARAM_NAME_MAX_CHARS = 16
+#: How markdown_table marks a parameter that takes effect only at the next start.
+REBOOT_MARK = "reboot"
+#: Derived maxima are rounded down to this step (in their own unit).
+LIMIT_RESOLUTION = 0.01
+
+
+def _round_down(value: float) -> float:
+    # The final round() drops the binary noise of the product, so the result prints as typed.
+    return round(math.floor(value / LIMIT_RESOLUTION) * LIMIT_RESOLUTION, 9)
+
+
+#: 72 N, 10.8 N m and 1.61 m/s for the MEDUSA thrusters and hull.
+SURGE_FORCE_MAX_N = _round_down(HARDWARE_SURGE_FORCE_N)
+YAW_TORQUE_MAX_N_M = _round_down(HARDWARE_YAW_TORQUE_N_M)
+SPEED_MAX_M_S = _round_down(HARDWARE_TOP_SPEED_M_S)
 
 
 @dataclass(frozen=True)
@@ -29,6 +58,7 @@ class ParamDef:
     maximum: float
     description: str
     integer: bool = False
+    reboot_required: bool = False
 
     def __post_init__(self) -> None:
         if len(self.name) > PARAM_NAME_MAX_CHARS:
@@ -40,32 +70,42 @@ class ParamDef:
 P = ParamDef
 PARAMETERS: tuple[ParamDef, ...] = (
     # --- identity and scheduling -------------------------------------------------
-    P("SYSID_THISMAV", "", 1, 1, 255, "MAVLink system id of this vehicle (= vehicle id)", integer=True),
-    P("SCHED_LOOP_HZ", "Hz", 20, 1, 400, "Base loop rate: the lockstep tick rate every task rate divides", integer=True),
-    P("CTRL_RATE_HZ", "Hz", 10, 1, 100, "Rate of the control loop (path following + inner loops), as on MEDUSA"),
-    P("ESC_CMD_RATE_HZ", "Hz", 20, 1, 400, "Rate of DroneCAN esc.RawCommand broadcasts"),
-    P("ESC_MON_RATE_HZ", "Hz", 10, 1, 100, "Rate of the ESC status monitor"),
-    P("CAN_NODE_ID", "", 10, 1, 125, "DroneCAN node id of the autopilot", integer=True),
+    P("SYSID_THISMAV", "", 1, 1, 255, "MAVLink system id of this vehicle (= vehicle id)", integer=True,
+      reboot_required=True),
+    P("SCHED_LOOP_HZ", "Hz", 20, 1, 400, "Base loop rate: the lockstep tick rate every task rate divides", integer=True,
+      reboot_required=True),
+    P("CTRL_RATE_HZ", "Hz", 10, 1, 100, "Rate of the control loop (path following + inner loops), as on MEDUSA",
+      reboot_required=True),
+    P("ESC_CMD_RATE_HZ", "Hz", 20, 1, 400, "Rate of DroneCAN esc.RawCommand broadcasts", reboot_required=True),
+    P("ESC_MON_RATE_HZ", "Hz", 10, 1, 100, "Rate of the ESC status monitor", reboot_required=True),
+    P("CAN_NODE_ID", "", 10, 1, 125, "DroneCAN node id of the autopilot", integer=True, reboot_required=True),
     P("ESC_STATUS_TMO_S", "s", 1.0, 0.1, 10.0, "ESC status age after which an ESC is reported lost"),
     # --- mission ---------------------------------------------------------------
-    P("MIS_SPEED_M_S", "m/s", 0.5, 0.05, 1.6, "Cruise speed when the mission sets none"),
+    P("MIS_SPEED_M_S", "m/s", 0.5, 0.05, SPEED_MAX_M_S,
+      "Cruise speed when the mission sets none (at most the top speed the thrusters hold)"),
     P("MIS_END_TOL_M", "m", 0.5, 0.0, 20.0, "Arc length before the path end at which the mission is complete"),
-    P("MIS_AUTOSTART", "", 1, 0, 1, "Start the loaded mission at boot (1) or wait for a start command (0)", integer=True),
+    P("MIS_AUTOSTART", "", 1, 0, 1, "Start the loaded mission at boot (1) or wait for a start command (0)", integer=True,
+      reboot_required=True),
     # --- surge speed PI (DSOR values) ------------------------------------------
     P("SPD_KP", "N s/m", 6.034, 0.0, 100.0, "Surge speed PI proportional gain"),
     P("SPD_KI", "N/m", 0.997, 0.0, 100.0, "Surge speed PI integral gain"),
-    P("SPD_FMAX_N", "N", 60.0, 1.0, 72.0, "Surge force command limit"),
-    # --- yaw rate LQR -----------------------------------------------------------
-    P("YAW_CRUISE_M_S", "m/s", 0.5, 0.05, 1.6, "Cruise speed at which the yaw-rate LQR model is linearised"),
+    P("SPD_FMAX_N", "N", 60.0, 1.0, SURGE_FORCE_MAX_N,
+      "Surge force command limit (the real vehicles' 60 N; at most the two thrusters' sum)"),
+    P("SPD_REF_MAX_M_S", "m/s", 1.5, 0.05, SPEED_MAX_M_S,
+      "Upper clamp on the surge speed reference (DSOR's 1.5); the speed SPD_FMAX_N holds clamps it too"),
+    # --- yaw rate LQR, scheduled on surge speed ---------------------------------
+    P("YAW_SCHED_DU_M_S", "m/s", 0.1, 0.01, 1.0,
+      "Largest spacing of the LQR design speeds (0 to the top speed; gains interpolated between)"),
     P("YAW_Q_V", "s2/m2", 0.0, 0.0, 1e6, "LQR state weight on sway speed"),
-    P("YAW_Q_R", "s2/rad2", 1.0, 0.0, 1e6, "LQR state weight on yaw rate"),
+    P("YAW_Q_R", "s2/rad2", 2.0, 0.0, 1e6, "LQR state weight on yaw rate"),
     P("YAW_Q_INT", "1/rad2", 0.1, 0.0, 1e6, "LQR state weight on the integral of yaw-rate error"),
     P("YAW_R_N", "1/(N2 m2)", 0.015625, 1e-6, 1e6, "LQR input weight on yaw moment"),
-    P("YAW_TMAX_NM", "N m", 14.0, 0.1, 20.0, "Yaw moment command limit"),
-    # --- Lapierre path following (DSOR defaults) --------------------------------
-    P("PF_K1", "1/s", 1.0, 0.0, 10.0, "Virtual target progression gain k1"),
-    P("PF_K2", "1/s", 0.3, 0.0, 10.0, "Heading error gain k2"),
-    P("PF_K3", "1/(m s)", 0.3, 0.0, 10.0, "Cross-track gain k3 (gamma of Lapierre's law)"),
+    P("YAW_TMAX_NM", "N m", YAW_TORQUE_MAX_N_M, 0.1, YAW_TORQUE_MAX_N_M,
+      "Yaw moment command limit (default: all the two thrusters give in opposition)"),
+    # --- Lapierre path following, in the paper's symbols (DSOR's values) ----------
+    P("PF_K1", "1/s", 0.3, 0.0, 10.0, "Along-track gain k1: the virtual target's speed on s1"),
+    P("PF_K2", "1/s", 1.0, 0.0, 10.0, "Heading error gain k2"),
+    P("PF_GAMMA", "1/m2", 0.3, 0.0, 10.0, "Cross-track coupling gamma: the y1 u (sin - sin)/(theta - delta) term"),
     P("PF_THETA_A_RAD", "rad", 0.8, 0.0, 1.5, "Maximum approach angle theta_a"),
     P("PF_K_DELTA", "1/m", 1.0, 0.0, 10.0, "Approach angle shaping k_delta"),
     P("PF_MIN_GSPD_M_S", "m/s", 0.05, 0.0, 1.0, "Below this ground speed, heading replaces course over ground"),
@@ -77,7 +117,8 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("COOP_K_GAMMA", "", 200.0, 1.0, 1e5, "Slope of the tanh in the speed law (1 = the paper's law)"),
     P("COOP_USE_MEAN", "", 0, 0, 1, "1: mean over neighbours in the speed law (DSOR stack), 0: sum (paper)", integer=True),
     P("COOP_DELAY_COMP", "", 1, 0, 1, "1: compensate each received gamma for its age (sample time in the frame)", integer=True),
-    P("ETC_CHECK_HZ", "Hz", 10, 1, 20, "Rate of the event-triggered communication check (after each control step)"),
+    P("ETC_CHECK_HZ", "Hz", 10, 1, 20, "Rate of the event-triggered communication check (after each control step)",
+      reboot_required=True),
     P("ETC_MIN_GAP_S", "s", 1.0, 0.0, 60.0, "Minimum time between two coordination broadcasts (modem airtime)"),
     P("ETC_C1", "", 5e-3, 1e-6, 1.0, "Time trigger (eq. 14): floor c1 of eta(t) = c1 + c2 exp(-alpha t)"),
     P("ETC_C2", "", 0.1, 0.0, 10.0, "Time trigger (eq. 14): decaying part c2 of eta(t)"),
@@ -186,6 +227,7 @@ def format_param_file(values: Iterable[tuple[str, float]]) -> str:
 
 def markdown_table() -> str:
     """The parameter reference for the docs, derived from the declarations."""
-    rows = ["| name | unit | default | range | description |", "|---|---|---|---|---|"]
-    rows += [f"| {p.name} | {p.unit} | {p.default:g} | {p.minimum:g} .. {p.maximum:g} | {p.description} |" for p in PARAMETERS]
-    return "\n".join(rows)
+    rows = ["| name | unit | default | range | reboot | description |", "|---|---|---|---|---|---|"]
+    rows += [f"| {p.name} | {p.unit} | {p.default:g} | {p.minimum:g} .. {p.maximum:g} | "
+             f"{REBOOT_MARK if p.reboot_required else ''} | {p.description} |" for p in PARAMETERS]
+    return "\n".join(rows) + f"\n\n{REBOOT_MARK}: takes effect at the next start of the autopilot."

@@ -11,10 +11,12 @@ import math
 import numpy as np
 import pytest
 
+from autopilot import law_config
 from autopilot.control.allocation import allocate, percent_to_thrust, thrust_to_percent
 from autopilot.control.inner_loops import (
     SurgePiGains,
     SurgeSpeedPI,
+    YawLqrSchedule,
     YawLqrWeights,
     YawRateLqr,
     augmented_sway_yaw,
@@ -22,6 +24,7 @@ from autopilot.control.inner_loops import (
     linearised_sway_yaw,
 )
 from autopilot.control.vehicle_model import ThrusterCalibration, ThrusterGeometry, VehicleModel
+from autopilot.params import ParamStore
 
 PLANT_DT_S = 0.01
 CONTROL_DT_S = 0.1
@@ -31,10 +34,25 @@ THRUSTER_DELAY_S = 0.345
 THRUSTER_POLE_RAD_S = 7.2115
 
 MODEL = VehicleModel()
+REGISTRY = ParamStore()
+SURGE_GAINS = law_config.surge_gains(REGISTRY)
+WEIGHTS = law_config.yaw_lqr_weights(REGISTRY)
+YAW_LIMIT_N_M = REGISTRY["YAW_TMAX_NM"]
+
+
+def registry_yaw() -> YawRateLqr:
+    """The yaw-rate controller the vehicle builds from its default parameters (scheduled)."""
+    return law_config.yaw_rate_controller(REGISTRY, MODEL)
+
+
+def fixed_yaw(cruise_speed_m_s: float) -> YawRateLqr:
+    """A single LQR design at one cruise speed (a schedule of one), with the registry's weights."""
+    schedule = YawLqrSchedule((design_yaw_rate_lqr(MODEL, cruise_speed_m_s, WEIGHTS),))
+    return YawRateLqr(schedule, MODEL, YAW_LIMIT_N_M)
 
 
 def _surge_step(duration_s: float, u_ref_m_s: float) -> tuple[np.ndarray, np.ndarray]:
-    pi = SurgeSpeedPI(SurgePiGains(), MODEL)
+    pi = SurgeSpeedPI(SURGE_GAINS, MODEL)
     u = 0.0
     force = 0.0
     n = round(duration_s / PLANT_DT_S)
@@ -50,7 +68,7 @@ def _surge_step(duration_s: float, u_ref_m_s: float) -> tuple[np.ndarray, np.nda
 
 
 def _yaw_step(duration_s: float, r_ref_rad_s: float, with_thruster_dynamics: bool) -> tuple[np.ndarray, np.ndarray]:
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S)
+    lqr = registry_yaw()
     u, v, r = CRUISE_SPEED_M_S, 0.0, 0.0
     torque = 0.0
     delay_line = [0.0] * round(THRUSTER_DELAY_S / PLANT_DT_S)
@@ -86,7 +104,7 @@ def test_surge_step_settles_within_2_percent_without_overshoot() -> None:
 
 
 def test_surge_pi_feedforward_holds_steady_speed_without_integral() -> None:
-    pi = SurgeSpeedPI(SurgePiGains(), MODEL)
+    pi = SurgeSpeedPI(SURGE_GAINS, MODEL)
     force = pi.update(0.5, 0.5, CONTROL_DT_S)
     assert force == pytest.approx(27.5 * 0.5 * 0.5)
     assert pi.integral_m == 0.0
@@ -107,7 +125,7 @@ def test_yaw_rate_step_settles_with_thruster_delay_and_lag() -> None:
 
 @pytest.mark.parametrize("cruise_speed_m_s", [0.0, 0.3, 0.5, 0.7, 1.6, -0.3])
 def test_lqr_stabilises_linearised_closed_loop(cruise_speed_m_s: float) -> None:
-    gains = design_yaw_rate_lqr(MODEL, cruise_speed_m_s, YawLqrWeights())
+    gains = design_yaw_rate_lqr(MODEL, cruise_speed_m_s, WEIGHTS)
     a, b = augmented_sway_yaw(MODEL, cruise_speed_m_s)
     k = np.array([gains.row])
     eig = np.linalg.eigvals(a - b @ k)
@@ -116,7 +134,7 @@ def test_lqr_stabilises_linearised_closed_loop(cruise_speed_m_s: float) -> None:
 
 
 def test_lqr_feedforward_is_steady_state_inversion() -> None:
-    gains = design_yaw_rate_lqr(MODEL, CRUISE_SPEED_M_S)
+    gains = design_yaw_rate_lqr(MODEL, CRUISE_SPEED_M_S, WEIGHTS)
     a, b = linearised_sway_yaw(MODEL, CRUISE_SPEED_M_S)
     r_ref = 0.2
     # Steady sway from dv = 0 at r = r_ref, then the torque that holds dr = 0 there.
@@ -127,7 +145,7 @@ def test_lqr_feedforward_is_steady_state_inversion() -> None:
 
 
 def test_sway_predictor_converges_to_linear_steady_sway() -> None:
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S)
+    lqr = registry_yaw()
     r, u = 0.1, CRUISE_SPEED_M_S
     for _ in range(200):
         lqr.update(r, r, u, CONTROL_DT_S)
@@ -135,31 +153,32 @@ def test_sway_predictor_converges_to_linear_steady_sway() -> None:
     assert lqr.sway_estimate_m_s == pytest.approx(expected, rel=1e-6)
 
 
-def test_redesign_changes_gains_for_new_cruise_speed() -> None:
-    lqr = YawRateLqr.from_design(MODEL, 0.3)
-    before = lqr.gains
-    after = lqr.redesign(1.0)
-    assert lqr.gains is after
-    assert after.cruise_speed_m_s == 1.0
-    assert after.k_sway_N_s != pytest.approx(before.k_sway_N_s)
-    assert after.weights == before.weights
+def test_set_schedule_changes_gains_and_keeps_state() -> None:
+    lqr = fixed_yaw(0.3)
+    lqr.update(0.1, 0.05, 1.0, CONTROL_DT_S)
+    integral, sway = lqr.integral_rad, lqr.sway_estimate_m_s
+    lqr.set_schedule(YawLqrSchedule((design_yaw_rate_lqr(MODEL, 1.0, WEIGHTS),)))
+    assert lqr.gains.k_sway_N_s == pytest.approx(design_yaw_rate_lqr(MODEL, 1.0, WEIGHTS).k_sway_N_s)
+    assert lqr.gains.k_sway_N_s != pytest.approx(design_yaw_rate_lqr(MODEL, 0.3, WEIGHTS).k_sway_N_s)
+    assert (lqr.integral_rad, lqr.sway_estimate_m_s) == (integral, sway)
 
 
 def test_surge_output_saturates_at_limit() -> None:
-    gains = SurgePiGains()
+    gains = SURGE_GAINS
     pi = SurgeSpeedPI(gains, MODEL)
     assert pi.update(20.0, 0.0, CONTROL_DT_S) == gains.output_limit_N
     assert pi.update(-20.0, 0.0, CONTROL_DT_S) == -gains.output_limit_N
 
 
 def test_yaw_output_saturates_at_limit() -> None:
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S, output_limit_N_m=14.0)
-    assert lqr.update(10.0, 0.0, CRUISE_SPEED_M_S, CONTROL_DT_S) == 14.0
-    assert lqr.update(-10.0, 0.0, CRUISE_SPEED_M_S, CONTROL_DT_S) == -14.0
+    lqr = registry_yaw()
+    assert lqr.output_limit_N_m == YAW_LIMIT_N_M
+    assert lqr.update(10.0, 0.0, CRUISE_SPEED_M_S, CONTROL_DT_S) == YAW_LIMIT_N_M
+    assert lqr.update(-10.0, 0.0, CRUISE_SPEED_M_S, CONTROL_DT_S) == -YAW_LIMIT_N_M
 
 
 def test_surge_anti_windup_error_reverses_quickly_after_long_saturation() -> None:
-    gains = SurgePiGains()
+    gains = SURGE_GAINS
     pi = SurgeSpeedPI(gains, MODEL)
     u = 0.0
     force = 0.0
@@ -184,7 +203,7 @@ def test_surge_anti_windup_error_reverses_quickly_after_long_saturation() -> Non
 
 
 def test_yaw_anti_windup_leaves_saturation_as_soon_as_error_reverses() -> None:
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S)
+    lqr = registry_yaw()
     # Yaw held at zero (measured r = 0, so the sway predictor stays at rest) while asked for 0.3 rad/s.
     for _ in range(6000):
         out = lqr.update(0.3, 0.0, CRUISE_SPEED_M_S, CONTROL_DT_S)
@@ -195,8 +214,8 @@ def test_yaw_anti_windup_leaves_saturation_as_soon_as_error_reverses() -> None:
 
 
 def test_reset_clears_integrators() -> None:
-    pi = SurgeSpeedPI(SurgePiGains(), MODEL)
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S)
+    pi = SurgeSpeedPI(SURGE_GAINS, MODEL)
+    lqr = registry_yaw()
     for _ in range(10):
         pi.update(0.5, 0.4, CONTROL_DT_S)
         lqr.update(0.1, 0.05, CRUISE_SPEED_M_S, CONTROL_DT_S)
@@ -208,23 +227,25 @@ def test_reset_clears_integrators() -> None:
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf])
 def test_non_finite_inputs_raise(bad: float) -> None:
-    pi = SurgeSpeedPI(SurgePiGains(), MODEL)
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S)
+    pi = SurgeSpeedPI(SURGE_GAINS, MODEL)
+    lqr = registry_yaw()
     with pytest.raises(ValueError):
         pi.update(bad, 0.0, CONTROL_DT_S)
     with pytest.raises(ValueError):
         lqr.update(0.1, bad, 0.5, CONTROL_DT_S)
     with pytest.raises(ValueError):
-        design_yaw_rate_lqr(MODEL, bad)
+        design_yaw_rate_lqr(MODEL, bad, WEIGHTS)
 
 
 def test_negative_dt_and_bad_gains_raise() -> None:
     with pytest.raises(ValueError):
-        SurgeSpeedPI(SurgePiGains(), MODEL).update(0.5, 0.0, -0.1)
+        SurgeSpeedPI(SURGE_GAINS, MODEL).update(0.5, 0.0, -0.1)
     with pytest.raises(ValueError):
-        SurgePiGains(output_limit_N=0.0)
+        SurgePiGains(kp_N_s_m=1.0, ki_N_m=1.0, output_limit_N=0.0)
     with pytest.raises(ValueError):
-        YawLqrWeights(torque_1_N2_m2=0.0)
+        YawLqrWeights(sway_s2_m2=0.0, yaw_rate_s2_rad2=1.0, integral_1_rad2=0.1, torque_1_N2_m2=0.0)
+    with pytest.raises(ValueError):
+        YawRateLqr(registry_yaw().schedule, MODEL, output_limit_N_m=0.0)
     with pytest.raises(ValueError):
         VehicleModel(nr_N_m_s=4.14)
 
@@ -232,8 +253,8 @@ def test_negative_dt_and_bad_gains_raise() -> None:
 def test_full_chain_turn_through_allocation_and_thruster_dynamics() -> None:
     """Both loops, allocation and the thrust curve in the loop: a steady 0.1 rad/s turn at 0.5 m/s."""
     geometry, calib = ThrusterGeometry(), ThrusterCalibration()
-    pi = SurgeSpeedPI(SurgePiGains(), MODEL)
-    lqr = YawRateLqr.from_design(MODEL, CRUISE_SPEED_M_S)
+    pi = SurgeSpeedPI(SURGE_GAINS, MODEL)
+    lqr = registry_yaw()
     u, v, r = CRUISE_SPEED_M_S, 0.0, 0.0
     delay = [(0.0, 0.0)] * round(THRUSTER_DELAY_S / PLANT_DT_S)
     port = stbd = 0.0

@@ -10,6 +10,7 @@ from autopilot.mavlink.param_server import (
     QgcParamRow,
     load_qgc_param_file,
     read_qgc_param_file,
+    reboot_notice,
     write_qgc_param_file,
 )
 from autopilot.params import PARAMETERS, ParamStore, read_param_file
@@ -20,6 +21,7 @@ from .mavlink_wire import GCS_COMP, GCS_SYS, Wire
 mav = load()
 SYS, COMP = 3, 1
 N = len(PARAMETERS)
+PF_K2_DEFAULT = ParamStore.definition("PF_K2").default
 
 
 
@@ -90,7 +92,7 @@ def test_integers_are_int32_c_cast_and_others_real32(server, wire):
 def test_request_read_by_name_and_by_index(server, wire):
     (by_name,) = ask(server, wire, mav.MAVLink_param_request_read_message(SYS, COMP, b"PF_K2", -1))
     assert (by_name.param_id, by_name.param_index) == ("PF_K2", [p.name for p in PARAMETERS].index("PF_K2"))
-    assert by_name.param_value == pytest.approx(0.3)
+    assert by_name.param_value == pytest.approx(PF_K2_DEFAULT)
     (by_index,) = ask(server, wire, mav.MAVLink_param_request_read_message(SYS, COMP, b"ignored", 0))
     assert (by_index.param_id, by_index.param_index, by_index.param_count) == ("SYSID_THISMAV", 0, N)
 
@@ -117,17 +119,46 @@ def test_accepted_set_echoes_stores_persists_and_notifies(server, store, wire):
 
 
 def test_set_at_declared_maximum_survives_float32_rounding(server, store, wire):
-    # 1.6 as float32 is 1.60000002 > 1.6: without tidying it would be refused.
-    (echo,) = ask(server, wire, param_set("MIS_SPEED_M_S", 1.6))
+    # 1.61 as float32 is 1.61000001 > 1.61: without tidying it would be refused.
+    top_m_s = ParamStore.definition("MIS_SPEED_M_S").maximum
+    assert top_m_s == 1.61
+    (echo,) = ask(server, wire, param_set("MIS_SPEED_M_S", top_m_s))
     assert echo.get_type() == "PARAM_VALUE"
-    assert store["MIS_SPEED_M_S"] == 1.6
+    assert store["MIS_SPEED_M_S"] == top_m_s
 
 
 def test_integer_set_accepts_c_cast_value_with_any_declared_type(server, store, wire):
-    (echo,) = ask(server, wire, param_set("SYSID_THISMAV", 7.0, ptype=mav.MAV_PARAM_TYPE_INT32))
+    echo, _reboot = ask(server, wire, param_set("SYSID_THISMAV", 7.0, ptype=mav.MAV_PARAM_TYPE_INT32))
     assert (echo.param_type, echo.param_value) == (mav.MAV_PARAM_TYPE_INT32, 7.0)
     ask(server, wire, param_set("CAN_NODE_ID", 12.0, ptype=mav.MAV_PARAM_TYPE_REAL32))
     assert store.get_int("SYSID_THISMAV") == 7 and store.get_int("CAN_NODE_ID") == 12
+
+
+@pytest.mark.parametrize("name", [p.name for p in PARAMETERS if p.reboot_required])
+def test_set_of_a_parameter_read_at_start_says_a_reboot_is_needed(server, store, wire, name):
+    changes = []
+    server.on_change = lambda *a: changes.append(a)
+    p = ParamStore.definition(name)
+    new = p.minimum if p.default != p.minimum else p.maximum
+    echo, text = ask(server, wire, param_set(name, new))
+    assert (echo.get_type(), echo.param_id, echo.param_value) == ("PARAM_VALUE", name, pytest.approx(new))
+    assert text.get_type() == "STATUSTEXT" and text.severity == mav.MAV_SEVERITY_WARNING
+    assert text.text == reboot_notice(name) and "reboot" in text.text
+    assert store[name] == new and dict(read_param_file(store.path))[name] == new
+    assert changes == [(name, new)]
+    # Set back to the value it started with: nothing left to reboot for.
+    assert types(ask(server, wire, param_set(name, p.default))) == ["PARAM_VALUE"]
+
+
+def test_set_of_a_live_parameter_has_no_reboot_notice(server, wire):
+    assert not ParamStore.definition("PF_K2").reboot_required
+    assert types(ask(server, wire, param_set("PF_K2", 0.45))) == ["PARAM_VALUE"]
+
+
+def test_refused_set_of_a_reboot_parameter_has_no_reboot_notice(server, wire):
+    replies = ask(server, wire, param_set("CTRL_RATE_HZ", 1e6))
+    assert types(replies) == ["PARAM_VALUE", "STATUSTEXT", "PARAM_ERROR"]
+    assert all("reboot" not in m.text for m in replies if m.get_type() == "STATUSTEXT")
 
 
 @pytest.mark.parametrize("name,value", [
@@ -200,7 +231,7 @@ def test_sixteen_character_name_without_nul_reaches_the_lookup(server, wire):
 def test_messages_for_another_system_or_component_are_ignored(server, store, wire, target):
     assert ask(server, wire, param_set("PF_K2", 0.45, target=target)) == []
     assert ask(server, wire, mav.MAVLink_param_request_list_message(*target)) == []
-    assert not server.streaming and store["PF_K2"] == 0.3
+    assert not server.streaming and store["PF_K2"] == PF_K2_DEFAULT
 
 
 def test_component_zero_and_broadcast_system_are_accepted(server, store, wire):
@@ -260,8 +291,10 @@ def test_qgc_reader_names_the_malformed_line(tmp_path, row):
 
 def test_qgc_load_skips_other_vehicles_and_reports_refusals(tmp_path):
     path = tmp_path / "fleet.params"
-    path.write_text("3\t1\tPF_K2\t0.6\t9\n4\t1\tPF_K1\t2.5\t9\n3\t1\tPF_K3\t-4\t9\n3\t1\tNOPE\t1\t9\n")
+    path.write_text("3\t1\tPF_K2\t0.6\t9\n4\t1\tPF_K1\t2.5\t9\n3\t1\tPF_GAMMA\t-4\t9\n3\t1\tNOPE\t1\t9\n")
     store = ParamStore()
     refused = load_qgc_param_file(store, path, SYS, COMP)
-    assert store["PF_K2"] == 0.6 and store["PF_K1"] == 1.0 and store["PF_K3"] == 0.3
-    assert len(refused) == 2 and any("PF_K3" in r for r in refused) and any("NOPE" in r for r in refused)
+    assert store["PF_K2"] == 0.6
+    assert store["PF_K1"] == ParamStore.definition("PF_K1").default
+    assert store["PF_GAMMA"] == ParamStore.definition("PF_GAMMA").default
+    assert len(refused) == 2 and any("PF_GAMMA" in r for r in refused) and any("NOPE" in r for r in refused)

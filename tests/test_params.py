@@ -2,7 +2,7 @@
 
 import pytest
 
-from autopilot.params import PARAMETERS, ParamError, ParamStore, read_param_file
+from autopilot.params import PARAMETERS, REBOOT_MARK, ParamError, ParamStore, markdown_table, read_param_file
 
 
 def test_every_parameter_is_declared_once_with_unit_range_and_description():
@@ -45,5 +45,24 @@ def test_corrupt_values_in_file_fall_back_to_defaults(tmp_path):
     path = tmp_path / "v1.param"
     path.write_text("PF_K2 -5\nUNKNOWN_THING 3\nPF_K1 2.0\n")
     store = ParamStore(path)
-    assert store["PF_K2"] == 0.3
+    assert store["PF_K2"] == ParamStore.definition("PF_K2").default
     assert store["PF_K1"] == 2.0
+
+
+# Parameters read once at start: the task table's rates, the identities on MAVLink and CAN,
+# and what the autopilot does at boot. Any parameter read only at start belongs here.
+READ_ONLY_AT_START = {"SYSID_THISMAV", "SCHED_LOOP_HZ", "CTRL_RATE_HZ", "ESC_CMD_RATE_HZ", "ESC_MON_RATE_HZ",
+                      "CAN_NODE_ID", "ETC_CHECK_HZ", "MIS_AUTOSTART"}
+
+
+def test_parameters_read_only_at_start_are_declared_reboot_required():
+    assert {p.name for p in PARAMETERS if p.reboot_required} == READ_ONLY_AT_START
+
+
+def test_markdown_table_marks_reboot_required_parameters():
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[1:-1]]
+            for line in markdown_table().splitlines() if line.startswith("| ") and not line.startswith("| name")}
+    header = [c.strip() for c in markdown_table().splitlines()[0].split("|")[1:-1]]
+    column = header.index("reboot")
+    assert {name for name, cells in rows.items() if cells[column] == REBOOT_MARK} == READ_ONLY_AT_START
+    assert len(rows) == len(PARAMETERS)

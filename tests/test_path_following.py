@@ -1,14 +1,17 @@
 """Tests of autopilot.control.path_following: the Lapierre law on a kinematic unicycle."""
 
+import dataclasses
 import math
 
 import pytest
 
+from autopilot import law_config
 from autopilot.control.path_following import LapierreGains, update
 from autopilot.mission.path import Arc, Path, build_path
+from autopilot.params import ParamStore
 
 DT_S = 0.1  # the vehicles' control-loop period
-GAINS = LapierreGains()
+GAINS = law_config.lapierre_gains(ParamStore())  # the paper's k1 0.3, k2 1.0, gamma 0.3 (DSOR's values)
 
 
 def simulate(path, north_m, east_m, heading_rad, speed_m_s, duration_s, current_ne_m_s=(0.0, 0.0),
@@ -107,7 +110,7 @@ def test_right_of_path_turns_left_towards_it():
 
 def test_theta_equal_delta_uses_the_cos_limit_continuously():
     y1 = 1.5
-    delta = -GAINS.theta_a_rad * math.tanh(GAINS.k_delta * y1)
+    delta = -GAINS.theta_a_rad * math.tanh(GAINS.k_delta_1_m * y1)
     at = update(10.0, y1, delta, 0.5, LINE, 10.0, GAINS)
     near = update(10.0, y1, delta + 1e-7, 0.5, LINE, 10.0, GAINS)
     assert math.isfinite(at.yaw_rate_ref_rad_s)
@@ -122,11 +125,11 @@ def test_s_dot_is_never_negative_when_facing_backwards():
     assert abs(hist[-1][1]) < 0.05
 
 
-@pytest.mark.parametrize("kw", [dict(k1=0.0), dict(k2=-1.0), dict(k3=math.nan),
-                                dict(theta_a_rad=2.0), dict(k_delta=0.0)])
+@pytest.mark.parametrize("kw", [dict(k1_1_s=0.0), dict(k2_1_s=-1.0), dict(gamma_1_m2=math.nan),
+                                dict(theta_a_rad=2.0), dict(k_delta_1_m=0.0)])
 def test_bad_gains_raise(kw):
     with pytest.raises(ValueError):
-        LapierreGains(**kw)
+        LapierreGains(**{**dataclasses.asdict(GAINS), **kw})
 
 
 def test_bad_inputs_raise():

@@ -4,26 +4,39 @@ Reads (per call): the speed / yaw-rate references from path following, the measu
 and yaw rate (from the navigation filter), and dt from the simulated clock.
 Writes: a surge force request in N and a yaw torque request in N m, for thrust allocation.
 Rate: the task table calls them at 10-20 Hz; update() is plain float math (no numpy per call).
-Parameters:
-  SurgePiGains   kp_N_s_m, ki_N_m, output_limit_N (facts.md: 6.034, 0.997, 60 N).
-  YawLqrWeights  LQR weights on sway, yaw rate, integral of yaw-rate error and torque.
-  YawLqrGains    result of design_yaw_rate_lqr: the gain row, the feed-forward gain and the
-                 cruise speed it was designed for.
-  VehicleModel   the firmware's model (autopilot.control.vehicle_model).
+Parameters (every value is an argument; the defaults live in autopilot.params and
+autopilot.law_config builds these from it):
+  SurgePiGains    kp_N_s_m, ki_N_m, output_limit_N (SPD_KP, SPD_KI, SPD_FMAX_N).
+  YawLqrWeights   LQR weights on sway, yaw rate, integral of yaw-rate error and torque (YAW_Q_*, YAW_R_N).
+  YawLqrGains     result of design_yaw_rate_lqr: the gain row, the feed-forward gain and the
+                  cruise speed it was designed for.
+  YawLqrSchedule  YawLqrGains designed at increasing cruise speeds (YAW_SCHED_DU_M_S apart).
+  output_limit_N_m of YawRateLqr (YAW_TMAX_NM).
+  VehicleModel    the firmware's model (autopilot.control.vehicle_model).
 
 Surge: force = steady drag of the model at u_ref (feed-forward) + PI on the speed error.
 Yaw rate: as in the paper, an LQR designed on the sway-yaw model linearised at a constant cruise
 speed u0 (states [v, r], input N), augmented with the integral of the yaw-rate error, solved
-with scipy.linalg.solve_continuous_are once per design (at construction or on redesign, never
-per call). The reference enters through a steady-state-inversion feed-forward gain.
+with scipy.linalg.solve_continuous_are. The reference enters through model-inversion
+feed-forward: the steady-state torque that holds r_ref (a gain of the design) plus the yaw
+inertia times the reference's rate of change, so that the torque to turn faster is applied at
+once instead of waiting for the error to build. The feedback alone then needs no more bandwidth
+than the thrusters' 0.345 s delay allows with margin, while the path-following law sees a
+yaw-rate response fast enough for the paper's heading gain. The linearised model changes markedly with u0 (the Munk moment makes the
+hull directionally unstable above about 0.675 m/s), so one design does not serve the whole
+speed range: the gains are scheduled on the measured surge speed, designed once at a grid of
+speeds (at construction, never per call) and interpolated linearly between them; beyond the
+grid's ends the end designs hold.
 Both loops use conditional integration: the integrator is frozen while the output is saturated
 and the error would drive it further into saturation, so a long saturation does not wind up.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
+from typing import Sequence
 
 import numpy as np
 import scipy.linalg
@@ -33,11 +46,6 @@ from autopilot.control.vehicle_model import VehicleModel
 #: Largest step the integrators take in one call. A longer gap (a stalled task) is not a
 #: reason to dump seconds of error into the integrator at once.
 MAX_INTEGRATION_STEP_S = 1.0
-
-SURGE_KP_N_S_M = 6.034
-SURGE_KI_N_M = 0.997
-SURGE_OUTPUT_LIMIT_N = 60.0
-YAW_OUTPUT_LIMIT_N_M = 14.0
 
 
 def _check_inputs(dt_s: float, **values: float) -> None:
@@ -78,9 +86,9 @@ def _conditional_integral(
 class SurgePiGains:
     """Surge PI gains; force = ff(u_ref) + kp e + ki integral(e), e = u_ref - u."""
 
-    kp_N_s_m: float = SURGE_KP_N_S_M
-    ki_N_m: float = SURGE_KI_N_M
-    output_limit_N: float = SURGE_OUTPUT_LIMIT_N
+    kp_N_s_m: float
+    ki_N_m: float
+    output_limit_N: float
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.kp_N_s_m) and self.kp_N_s_m >= 0.0):
@@ -136,15 +144,16 @@ class SurgeSpeedPI:
 class YawLqrWeights:
     """Diagonal LQR weights for x = [v, r, integral(r - r_ref)], input N.
 
-    The defaults give a yaw-rate crossover near 1.2 rad/s at u0 = 0.5 m/s, with gains close to the
-    real vehicles' yaw-rate PI (kp 9.2 N m s/rad, ki 2.5 N m/rad) and about 55 deg of phase margin
-    left after the thrusters' 0.345 s delay and 7.2 rad/s lag (facts.md).
+    The registry's defaults (YAW_Q_V 0, YAW_Q_R 1, YAW_Q_INT 0.1, YAW_R_N 1/64) give a yaw-rate
+    crossover near 1.2 rad/s at u0 = 0.5 m/s, with gains close to the real vehicles' yaw-rate PI
+    (kp 9.2 N m s/rad, ki 2.5 N m/rad) and about 55 deg of phase margin left after the
+    thrusters' 0.345 s delay and 7.2 rad/s lag (facts.md).
     """
 
-    sway_s2_m2: float = 0.0
-    yaw_rate_s2_rad2: float = 1.0
-    integral_1_rad2: float = 0.1
-    torque_1_N2_m2: float = 1.0 / 64.0
+    sway_s2_m2: float
+    yaw_rate_s2_rad2: float
+    integral_1_rad2: float
+    torque_1_N2_m2: float
 
     def __post_init__(self) -> None:
         for name in ("sway_s2_m2", "yaw_rate_s2_rad2", "integral_1_rad2"):
@@ -167,7 +176,7 @@ class YawLqrGains:
     k_integral_N_m_per_rad: float
     k_feedforward_N_m_s: float
     cruise_speed_m_s: float
-    weights: YawLqrWeights = field(default_factory=YawLqrWeights)
+    weights: YawLqrWeights
 
     def __post_init__(self) -> None:
         for name in ("k_sway_N_s", "k_yaw_rate_N_m_s", "k_integral_N_m_per_rad", "k_feedforward_N_m_s",
@@ -211,11 +220,8 @@ def augmented_sway_yaw(model: VehicleModel, cruise_speed_m_s: float) -> tuple[np
     return a_aug, b_aug
 
 
-def design_yaw_rate_lqr(
-    model: VehicleModel, cruise_speed_m_s: float, weights: YawLqrWeights | None = None
-) -> YawLqrGains:
+def design_yaw_rate_lqr(model: VehicleModel, cruise_speed_m_s: float, weights: YawLqrWeights) -> YawLqrGains:
     """LQR gains for the yaw-rate loop at cruise speed u0, plus the steady-state feed-forward gain."""
-    weights = YawLqrWeights() if weights is None else weights
     a_aug, b_aug = augmented_sway_yaw(model, cruise_speed_m_s)
     q = np.diag([weights.sway_s2_m2, weights.yaw_rate_s2_rad2, weights.integral_1_rad2])
     r = np.array([[weights.torque_1_N2_m2]])
@@ -243,19 +249,90 @@ def design_yaw_rate_lqr(
     )
 
 
+@dataclass(frozen=True)
+class YawLqrSchedule:
+    """Yaw-rate LQR designs at strictly increasing cruise speeds, all with the same weights.
+
+    Between two design speeds every gain is interpolated linearly in the surge speed; below
+    the first and above the last the end design holds. One design is a fixed-gain LQR.
+    """
+
+    designs: tuple[YawLqrGains, ...]
+    _speeds: tuple[float, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not self.designs:
+            raise ValueError("a yaw-rate LQR schedule needs at least one design")
+        speeds = tuple(g.cruise_speed_m_s for g in self.designs)
+        if any(b <= a for a, b in zip(speeds, speeds[1:])):
+            raise ValueError(f"design speeds must increase strictly, got {speeds}")
+        if any(g.weights != self.designs[0].weights for g in self.designs):
+            raise ValueError("every design of a schedule must use the same LQR weights")
+        object.__setattr__(self, "_speeds", speeds)  # frozen: set once, here
+
+    @property
+    def speeds_m_s(self) -> tuple[float, ...]:
+        return self._speeds
+
+    @property
+    def weights(self) -> YawLqrWeights:
+        return self.designs[0].weights
+
+    def coefficients_at(self, u_m_s: float) -> tuple[float, float, float, float]:
+        """(k_sway_N_s, k_yaw_rate_N_m_s, k_integral_N_m_per_rad, k_feedforward_N_m_s) at u_m_s."""
+        designs = self.designs
+        if u_m_s <= designs[0].cruise_speed_m_s:
+            return _coefficients(designs[0])
+        if u_m_s >= designs[-1].cruise_speed_m_s:
+            return _coefficients(designs[-1])
+        hi = bisect.bisect_right(self._speeds, u_m_s)
+        lo_g, hi_g = designs[hi - 1], designs[hi]
+        w = (u_m_s - lo_g.cruise_speed_m_s) / (hi_g.cruise_speed_m_s - lo_g.cruise_speed_m_s)
+        (v0, r0, z0, f0), (v1, r1, z1, f1) = _coefficients(lo_g), _coefficients(hi_g)
+        return v0 + w * (v1 - v0), r0 + w * (r1 - r0), z0 + w * (z1 - z0), f0 + w * (f1 - f0)
+
+    def gains_at(self, u_m_s: float) -> YawLqrGains:
+        """The interpolated gains at u_m_s, as a YawLqrGains whose cruise speed is u_m_s."""
+        if not math.isfinite(u_m_s):
+            raise ValueError(f"u_m_s must be finite, got {u_m_s!r}")
+        k_v, k_r, k_z, k_ff = self.coefficients_at(u_m_s)
+        return YawLqrGains(k_v, k_r, k_z, k_ff, float(u_m_s), self.weights)
+
+
+def _coefficients(g: YawLqrGains) -> tuple[float, float, float, float]:
+    return (g.k_sway_N_s, g.k_yaw_rate_N_m_s, g.k_integral_N_m_per_rad, g.k_feedforward_N_m_s)
+
+
+def design_yaw_rate_schedule(
+    model: VehicleModel, speeds_m_s: Sequence[float], weights: YawLqrWeights
+) -> YawLqrSchedule:
+    """One LQR design per speed of ``speeds_m_s`` (strictly increasing)."""
+    return YawLqrSchedule(tuple(design_yaw_rate_lqr(model, float(u), weights) for u in speeds_m_s))
+
+
+def schedule_speeds_m_s(top_speed_m_s: float, max_spacing_m_s: float) -> tuple[float, ...]:
+    """Evenly spaced design speeds from 0 to top_speed_m_s, at most max_spacing_m_s apart."""
+    if not (math.isfinite(top_speed_m_s) and top_speed_m_s > 0.0):
+        raise ValueError(f"top_speed_m_s must be finite and > 0, got {top_speed_m_s!r}")
+    if not (math.isfinite(max_spacing_m_s) and max_spacing_m_s > 0.0):
+        raise ValueError(f"max_spacing_m_s must be finite and > 0, got {max_spacing_m_s!r}")
+    intervals = math.ceil(top_speed_m_s / max_spacing_m_s)
+    return tuple(top_speed_m_s * k / intervals for k in range(intervals + 1))
+
+
 class YawRateLqr:
-    """Yaw-rate LQR with integral action, feed-forward and anti-windup.
+    """Yaw-rate LQR with integral action, feed-forward, anti-windup and gains scheduled on surge speed.
 
     Sway is not measured on MEDUSA, so the controller predicts it with the linearised sway
     equation m_v dv = Yv v - m_u u r, driven by the measured surge speed u and yaw rate r,
-    integrated exactly over each dt with u and r held.
+    integrated exactly over each dt with u and r held. The same measured u selects the gains.
     """
 
-    def __init__(self, gains: YawLqrGains, model: VehicleModel, output_limit_N_m: float = YAW_OUTPUT_LIMIT_N_M) -> None:
+    def __init__(self, schedule: YawLqrSchedule, model: VehicleModel, output_limit_N_m: float) -> None:
         if not (math.isfinite(output_limit_N_m) and output_limit_N_m > 0.0):
             raise ValueError(f"output_limit_N_m must be finite and > 0, got {output_limit_N_m!r}")
         self._model = model
-        self._gains = gains
+        self._schedule = schedule
         self._limit_N_m = float(output_limit_N_m)
         self._sway_pole_1_s = model.yv_N_s_m / model.m_v_kg
         self._sway_coupling = -model.m_u_kg / model.m_v_kg
@@ -263,21 +340,18 @@ class YawRateLqr:
         self._cached_decay = 1.0
         self._integral_rad = 0.0
         self._sway_m_s = 0.0
+        self._scheduled_at_m_s = schedule.designs[0].cruise_speed_m_s
+        self._inertia_kg_m2 = model.m_r_kg_m2
+        self._last_ref_rad_s: float | None = None
 
-    @classmethod
-    def from_design(
-        cls,
-        model: VehicleModel,
-        cruise_speed_m_s: float,
-        weights: YawLqrWeights | None = None,
-        output_limit_N_m: float = YAW_OUTPUT_LIMIT_N_M,
-    ) -> "YawRateLqr":
-        """Design the LQR at cruise_speed_m_s and build the controller."""
-        return cls(design_yaw_rate_lqr(model, cruise_speed_m_s, weights), model, output_limit_N_m)
+    @property
+    def schedule(self) -> YawLqrSchedule:
+        return self._schedule
 
     @property
     def gains(self) -> YawLqrGains:
-        return self._gains
+        """The gains the last update used (interpolated at the surge speed it was given)."""
+        return self._schedule.gains_at(self._scheduled_at_m_s)
 
     @property
     def output_limit_N_m(self) -> float:
@@ -293,33 +367,32 @@ class YawRateLqr:
         """Integral of the yaw-rate error r_ref - r (rad)."""
         return self._integral_rad
 
-    def set_gains(self, gains: YawLqrGains) -> None:
-        """Use new gains; the integrator and sway predictor keep their state."""
-        self._gains = gains
-
-    def redesign(self, cruise_speed_m_s: float, weights: YawLqrWeights | None = None) -> YawLqrGains:
-        """Re-run the design (cruise speed or weights parameter changed); returns the new gains."""
-        weights = self._gains.weights if weights is None else weights
-        self._gains = design_yaw_rate_lqr(self._model, cruise_speed_m_s, weights)
-        return self._gains
+    def set_schedule(self, schedule: YawLqrSchedule) -> None:
+        """Use new designs; the integrator and sway predictor keep their state."""
+        self._schedule = schedule
 
     def reset(self) -> None:
-        """Forget the integrator and the sway prediction."""
+        """Forget the integrator, the sway prediction and the last reference."""
         self._integral_rad = 0.0
         self._sway_m_s = 0.0
+        self._last_ref_rad_s = None
 
     def update(self, r_ref_rad_s: float, r_meas_rad_s: float, u_m_s: float, dt_s: float) -> float:
-        """Yaw torque request in N m, within +/- output_limit_N_m."""
+        """Yaw torque request in N m, within +/- output_limit_N_m, with the gains scheduled at u_m_s."""
         _check_inputs(dt_s, r_ref_rad_s=r_ref_rad_s, r_meas_rad_s=r_meas_rad_s, u_m_s=u_m_s)
         step_s = dt_s if dt_s < MAX_INTEGRATION_STEP_S else MAX_INTEGRATION_STEP_S
         self._predict_sway(u_m_s, r_meas_rad_s, step_s)
-        g = self._gains
+        self._scheduled_at_m_s = u_m_s
+        k_v, k_r, k_z, k_ff = self._schedule.coefficients_at(u_m_s)
         error = r_ref_rad_s - r_meas_rad_s
-        without_integral_N_m = (
-            g.k_feedforward_N_m_s * r_ref_rad_s - g.k_sway_N_s * self._sway_m_s - g.k_yaw_rate_N_m_s * r_meas_rad_s
-        )
+        # The reference's rate over the last step (none on the first call, or over a zero step).
+        last = self._last_ref_rad_s
+        ref_rate_rad_s2 = (r_ref_rad_s - last) / step_s if last is not None and step_s > 0.0 else 0.0
+        self._last_ref_rad_s = r_ref_rad_s
+        without_integral_N_m = (k_ff * r_ref_rad_s + self._inertia_kg_m2 * ref_rate_rad_s2
+                                - k_v * self._sway_m_s - k_r * r_meas_rad_s)
         self._integral_rad, torque_N_m = _conditional_integral(
-            self._integral_rad, error, step_s, g.k_integral_N_m_per_rad, without_integral_N_m, self._limit_N_m
+            self._integral_rad, error, step_s, k_z, without_integral_N_m, self._limit_N_m
         )
         return torque_N_m
 

@@ -13,16 +13,25 @@ c_c positive for right turns, y1 positive to the right of the path):
     [s1, y1] = R(theta_c) (p - p_d(s)),    theta = chi - theta_c,
     delta(y1) = -theta_a tanh(k_delta y1)                          (approach angle)
     s_dot = max(0, u cos(theta) + k1 s1)                           (eq. 4)
-    r = delta_dot - k3 y1 u (sin theta - sin delta)/(theta - delta) - k2 (theta - delta)
-        + c_c s_dot                                                (eq. 4, gamma = k3)
+    r = delta_dot - gamma y1 u (sin theta - sin delta)/(theta - delta) - k2 (theta - delta)
+        + c_c s_dot                                                (eq. 4)
     delta_dot = d delta/d y1 * y1_dot,  y1_dot = u sin(theta) - c_c s_dot s1   (eq. 3)
 
-Sign of the k3 term: the paper prints "+ gamma y1 u ..." in eq. (4), but with its own error
+Gains, in the paper's symbols and dimensions: k1 (1/s) on the along-track error s1, k2 (1/s)
+on the heading error theta - delta, gamma (1/m^2, since gamma y1 u is a rate) on the
+cross-track coupling, theta_a (rad), k_delta (1/m).  DSOR's Lapierre.cpp names them
+differently (its k1 is the paper's k2, its k2 the paper's gamma, its k3 the paper's k1); its
+defaults, in the paper's names, are k1 = 0.3, k2 = 1.0, gamma = 0.3, theta_a = 0.8 rad,
+k_delta = 1 1/m, and it clamps the surge reference to [0, 1.5] m/s (the caller's clamp here,
+autopilot.law_config.speed_reference_limits_m_s).
+
+Sign of the gamma term: the paper prints "+ gamma y1 u ..." in eq. (4), but with its own error
 dynamics (eq. 3) and delta = -theta_a tanh(k_delta y1) the Lyapunov function
-V = (s1^2 + y1^2)/2 + (theta - delta)^2/(2 k3) decreases only with the minus sign:
-V_dot = -k1 s1^2 + y1 u sin(delta) - (k2/k3)(theta - delta)^2 <= 0.  With the plus sign the
+V = (s1^2 + y1^2)/2 + (theta - delta)^2/(2 gamma) decreases only with the minus sign:
+V_dot = -k1 s1^2 + y1 u sin(delta) - (k2/gamma)(theta - delta)^2 <= 0.  With the plus sign the
 cross-track error diverges (tests/test_path_following.py checks the convergence), so the
-printed sign is taken as a typo of the paper's and the design's sign is used.
+printed sign is taken as a typo of the paper's and the design's sign is used (DSOR's code
+uses the minus sign too).
 
 The ratio (sin theta - sin delta)/(theta - delta) is evaluated as
 cos((theta + delta)/2) sinc((theta - delta)/2), which tends to cos(delta) as theta -> delta
@@ -38,8 +47,9 @@ s_dot is limited to be >= 0 so that mission progress never runs backwards; this 
 the global-convergence proof only when the vehicle heads against the path behind its target,
 where the approach angle turns it round anyway.
 
-Parameters: LapierreGains (DSOR Lapierre.cpp defaults k1 1.0, k2 0.3, k3 0.3, theta_a 0.8 rad,
-k_delta 1.0 1/m).  Pure: no IO, no parameter store, no clock.
+Parameters: LapierreGains, every field an argument (PF_K1, PF_K2, PF_GAMMA, PF_THETA_A_RAD,
+PF_K_DELTA in autopilot.params, built by autopilot.law_config.lapierre_gains).  Pure: no IO,
+no parameter store, no clock.
 """
 
 from __future__ import annotations
@@ -56,16 +66,16 @@ _SINC_SERIES_BELOW_RAD = 1e-4
 
 @dataclass(frozen=True)
 class LapierreGains:
-    """Gains of the Lapierre law: k1, k2 in 1/s, k3 in 1/m^2, theta_a in rad, k_delta in 1/m."""
+    """Gains of the Lapierre law, in the paper's symbols: k1, k2, gamma, theta_a, k_delta."""
 
-    k1: float = 1.0
-    k2: float = 0.3
-    k3: float = 0.3
-    theta_a_rad: float = 0.8
-    k_delta: float = 1.0
+    k1_1_s: float
+    k2_1_s: float
+    gamma_1_m2: float
+    theta_a_rad: float
+    k_delta_1_m: float
 
     def __post_init__(self) -> None:
-        for name in ("k1", "k2", "k3", "k_delta"):
+        for name in ("k1_1_s", "k2_1_s", "gamma_1_m2", "k_delta_1_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"LapierreGains.{name} must be > 0, got {value}")
@@ -112,17 +122,17 @@ def update(north_m: float, east_m: float, course_rad: float, ground_speed_m_s: f
     theta = math.remainder(course_rad - theta_c, _TWO_PI)
     u = ground_speed_m_s
 
-    s_dot = u * math.cos(theta) + gains.k1 * s1
+    s_dot = u * math.cos(theta) + gains.k1_1_s * s1
     if s_dot < 0.0:
         s_dot = 0.0
 
-    tanh_y = math.tanh(gains.k_delta * y1)
+    tanh_y = math.tanh(gains.k_delta_1_m * y1)
     delta = -gains.theta_a_rad * tanh_y
     y1_dot = u * math.sin(theta) - c_c * s_dot * s1
-    delta_dot = -gains.theta_a_rad * gains.k_delta * (1.0 - tanh_y * tanh_y) * y1_dot
+    delta_dot = -gains.theta_a_rad * gains.k_delta_1_m * (1.0 - tanh_y * tanh_y) * y1_dot
 
     r = (delta_dot
-         - gains.k3 * y1 * u * _sin_diff_ratio(theta, delta)
-         - gains.k2 * (theta - delta)
+         - gains.gamma_1_m2 * y1 * u * _sin_diff_ratio(theta, delta)
+         - gains.k2_1_s * (theta - delta)
          + c_c * s_dot)
     return PathFollowingOutput(r, s_dot, s1, y1, theta, c_c)

@@ -7,6 +7,12 @@ Parameters (all SI, see /work/shared/reference/facts.md for sources):
   ThrusterCalibration thrust curve F = c RPM|RPM|, RPM per percent of command, dead zone.
   ThrusterGeometry    positions of the two stern thrusters (both push along body +x), max thrust.
 
+Hardware limits are derived here, never declared: the largest pure surge force and pure yaw
+torque the two saturating thrusters give (2 x 36 N = 72 N; 36 N x 0.3 m = 10.8 N m), and the
+top speed that force holds against the hull's drag (about 1.62 m/s). `autopilot.params`
+bounds the surge and yaw limits and the speed parameters by them, so a parameter can only
+reduce a limit below what the hardware gives, never claim more.
+
 The firmware keeps its own copy rather than importing sitl/: on a real vehicle the
 controller's model is a belief about the hull, and it may differ from the truth the world
 simulates. Body frame: x forward, y starboard, yaw positive clockwise seen from above (NED).
@@ -121,6 +127,24 @@ class VehicleModel:
         """Force needed to hold surge speed u in straight motion (v = r = 0): -(Xu u + Xuu |u| u)."""
         return -(self.xu_N_s_m * u_m_s + self.xuu_N_s2_m2 * abs(u_m_s) * u_m_s)
 
+    def surge_speed_held_m_s(self, force_N: float) -> float:
+        """Steady surge speed that a constant force holds in straight motion: inverse of surge_drag_force_N."""
+        if not math.isfinite(force_N):
+            raise ValueError(f"force_N must be finite, got {force_N!r}")
+        a = -self.xuu_N_s2_m2  # >= 0
+        b = -self.xu_N_s_m     # >= 0
+        f = abs(force_N)
+        if f == 0.0:
+            return 0.0
+        if a == 0.0:
+            if b == 0.0:
+                raise ValueError("a hull with no surge damping holds no steady speed")
+            speed = f / b
+        else:
+            # Positive root of a u^2 + b u - f = 0, in the form without cancellation.
+            speed = 2.0 * f / (b + math.sqrt(b * b + 4.0 * a * f))
+        return math.copysign(speed, force_N)
+
 
 @dataclass(frozen=True)
 class ThrusterCalibration:
@@ -171,3 +195,21 @@ class ThrusterGeometry:
         _require_positive("max_thrust_N", self.max_thrust_N)
         if self.port_y_m == self.starboard_y_m:
             raise ValueError("thrusters on the same body line (port_y_m == starboard_y_m) cannot produce yaw torque")
+
+    @property
+    def max_surge_force_N(self) -> float:
+        """Largest surge force with no yaw torque: the thrust each thruster then needs is
+        F |y_other| / |y_port - y_starboard|, and the busier one saturates first."""
+        arm_m = abs(self.port_y_m - self.starboard_y_m)
+        return self.max_thrust_N * arm_m / max(abs(self.port_y_m), abs(self.starboard_y_m))
+
+    @property
+    def max_yaw_torque_N_m(self) -> float:
+        """Largest yaw torque with no surge force: the thrusters at +/- max thrust, in opposition."""
+        return self.max_thrust_N * abs(self.port_y_m - self.starboard_y_m)
+
+
+#: The default vehicle's derived hardware limits (what autopilot.params bounds its limits by).
+HARDWARE_SURGE_FORCE_N = ThrusterGeometry().max_surge_force_N
+HARDWARE_YAW_TORQUE_N_M = ThrusterGeometry().max_yaw_torque_N_m
+HARDWARE_TOP_SPEED_M_S = VehicleModel().surge_speed_held_m_s(HARDWARE_SURGE_FORCE_N)

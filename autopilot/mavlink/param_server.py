@@ -2,7 +2,10 @@
 
 Protocol: https://mavlink.io/en/services/parameter.html (PARAM_REQUEST_LIST,
 PARAM_REQUEST_READ, PARAM_SET answered with PARAM_VALUE; refusals also get STATUSTEXT and,
-since the dialect has it, PARAM_ERROR).
+since the dialect has it, PARAM_ERROR). A parameter declared ``reboot_required`` (task
+rates, identities: read once at start) is stored and echoed like any other, and while its
+stored value differs from the one the server started with, each accepted set also gets a
+WARNING STATUSTEXT saying a reboot is needed, as ArduPilot and PX4 tell their ground stations.
 
 Reads:  PARAM_* messages handed to ``ParamServer.handle``; the ParamStore's values and
         declarations; QGC parameter files (``read_qgc_param_file``).
@@ -99,6 +102,11 @@ def decode_param_id(raw: Any) -> str | None:
     return name
 
 
+def reboot_notice(name: str) -> str:
+    """The STATUSTEXT text that follows a set of a parameter read only at start."""
+    return f"{name} set: reboot to apply"
+
+
 def _statustext(text: str, severity: int = mav.MAV_SEVERITY_ERROR) -> Any:
     return mav.MAVLink_statustext_message(severity, text[:STATUSTEXT_MAX_CHARS].encode("ascii", "replace"))
 
@@ -113,7 +121,8 @@ class ParamServer:
 
     ``handle`` answers one message; ``poll`` streams the next batch of a requested list.
     ``on_change(name, value)`` is called after every accepted PARAM_SET with the stored value
-    (it is vehicle code and must not raise).
+    (it is vehicle code and must not raise). The values the reboot-required parameters have
+    when the server is built are taken as the ones the running vehicle started with.
     """
 
     def __init__(self, store: ParamStore, system_id: int, component_id: int,
@@ -130,6 +139,7 @@ class ParamServer:
         self._names: list[str] = [p.name for p, _ in store]
         self._index: dict[str, int] = {name: i for i, name in enumerate(self._names)}
         self._stream_next: int | None = None  # next index to stream, None when no list is pending
+        self._boot_values: dict[str, float] = {p.name: v for p, v in store if p.reboot_required}
         self._handlers: dict[str, Callable[[Any], list[Any]]] = {
             "PARAM_REQUEST_LIST": self._on_request_list,
             "PARAM_REQUEST_READ": self._on_request_read,
@@ -215,6 +225,8 @@ class ParamServer:
             replies = [self.param_value(index), _statustext(f"{name} not saved: {exc.strerror or exc}")]
         else:
             replies = [self.param_value(index)]
+        if name in self._boot_values and stored != self._boot_values[name]:
+            replies.append(_statustext(reboot_notice(name), mav.MAV_SEVERITY_WARNING))
         if self.on_change is not None:
             self.on_change(name, stored)
         return replies
