@@ -18,13 +18,15 @@ Surge: force = steady drag of the model at u_ref (feed-forward) + PI on the spee
 Yaw rate: as in the paper, an LQR designed on the sway-yaw model linearised at a constant cruise
 speed u0 (states [v, r], input N), augmented with the integral of the yaw-rate error, solved
 with scipy.linalg.solve_continuous_are. The reference enters through model-inversion
-feed-forward: the steady-state torque that holds r_ref (a gain of the design) plus the yaw
-inertia times the reference's rate of change, so that the torque to turn faster is applied at
+feed-forward: the steady-state torque that holds r_ref (a gain of the design, plus the
+quadratic yaw drag the linear design leaves out) and the yaw inertia times the reference's
+rate of change, so that the torque to turn faster is applied at
 once instead of waiting for the error to build. The feedback alone then needs no more bandwidth
 than the thrusters' 0.345 s delay allows with margin, while the path-following law sees a
-yaw-rate response fast enough for the paper's heading gain. The linearised model changes markedly with u0 (the Munk moment makes the
-hull directionally unstable above about 0.675 m/s), so one design does not serve the whole
-speed range: the gains are scheduled on the measured surge speed, designed once at a grid of
+yaw-rate response fast enough for the paper's heading gain (README, "Path following, inner
+loops and limits", gives the margins). The linearised model changes markedly with u0 (the Munk
+moment makes the hull directionally unstable above about 0.675 m/s), so one design does not
+serve the whole speed range: the gains are scheduled on the measured surge speed, designed once at a grid of
 speeds (at construction, never per call) and interpolated linearly between them; beyond the
 grid's ends the end designs hold.
 Both loops use conditional integration: the integrator is frozen while the output is saturated
@@ -144,10 +146,12 @@ class SurgeSpeedPI:
 class YawLqrWeights:
     """Diagonal LQR weights for x = [v, r, integral(r - r_ref)], input N.
 
-    The registry's defaults (YAW_Q_V 0, YAW_Q_R 1, YAW_Q_INT 0.1, YAW_R_N 1/64) give a yaw-rate
-    crossover near 1.2 rad/s at u0 = 0.5 m/s, with gains close to the real vehicles' yaw-rate PI
-    (kp 9.2 N m s/rad, ki 2.5 N m/rad) and about 55 deg of phase margin left after the
-    thrusters' 0.345 s delay and 7.2 rad/s lag (facts.md).
+    The registry's defaults (YAW_Q_V 0, YAW_Q_R 0.1, YAW_Q_INT 0.003, YAW_R_N 1/64) make a gentle
+    feedback (k_r 1.5 N m s/rad, k_i 0.44 N m/rad at 0.5 m/s) beside the model-inversion feed-forward,
+    leaving 89 deg of phase margin at 0.5 m/s and 35 deg at 1 m/s after the thrusters' 0.345 s
+    delay and 7.2 rad/s lag (facts.md). Stiffer feedback (the real vehicles' yaw-rate PI, kp 9.2
+    N m s/rad, is close to YAW_Q_R 1) limit-cycles behind that delay once path following runs
+    the paper's heading gain k2 = 1.
     """
 
     sway_s2_m2: float
@@ -342,7 +346,9 @@ class YawRateLqr:
         self._sway_m_s = 0.0
         self._scheduled_at_m_s = schedule.designs[0].cruise_speed_m_s
         self._inertia_kg_m2 = model.m_r_kg_m2
-        self._last_ref_rad_s: float | None = None
+        self._nrr_N_m_s2 = model.nrr_N_m_s2
+        # Before its first update the controller idled: its reference was zero.
+        self._last_ref_rad_s = 0.0
 
     @property
     def schedule(self) -> YawLqrSchedule:
@@ -356,6 +362,11 @@ class YawRateLqr:
     @property
     def output_limit_N_m(self) -> float:
         return self._limit_N_m
+
+    @property
+    def feedforward_inertia_kg_m2(self) -> float:
+        """Yaw inertia the feed-forward multiplies the reference's rate by (the model's)."""
+        return self._inertia_kg_m2
 
     @property
     def sway_estimate_m_s(self) -> float:
@@ -372,10 +383,10 @@ class YawRateLqr:
         self._schedule = schedule
 
     def reset(self) -> None:
-        """Forget the integrator, the sway prediction and the last reference."""
+        """Forget the integrator and the sway prediction; the reference starts again from zero."""
         self._integral_rad = 0.0
         self._sway_m_s = 0.0
-        self._last_ref_rad_s = None
+        self._last_ref_rad_s = 0.0
 
     def update(self, r_ref_rad_s: float, r_meas_rad_s: float, u_m_s: float, dt_s: float) -> float:
         """Yaw torque request in N m, within +/- output_limit_N_m, with the gains scheduled at u_m_s."""
@@ -385,11 +396,12 @@ class YawRateLqr:
         self._scheduled_at_m_s = u_m_s
         k_v, k_r, k_z, k_ff = self._schedule.coefficients_at(u_m_s)
         error = r_ref_rad_s - r_meas_rad_s
-        # The reference's rate over the last step (none on the first call, or over a zero step).
-        last = self._last_ref_rad_s
-        ref_rate_rad_s2 = (r_ref_rad_s - last) / step_s if last is not None and step_s > 0.0 else 0.0
+        # The reference's rate over the last step (none over a zero step).
+        ref_rate_rad_s2 = (r_ref_rad_s - self._last_ref_rad_s) / step_s if step_s > 0.0 else 0.0
         self._last_ref_rad_s = r_ref_rad_s
-        without_integral_N_m = (k_ff * r_ref_rad_s + self._inertia_kg_m2 * ref_rate_rad_s2
+        # The linear design leaves out the quadratic yaw drag that the steady turn must overcome.
+        quadratic_drag_N_m = -self._nrr_N_m_s2 * abs(r_ref_rad_s) * r_ref_rad_s
+        without_integral_N_m = (k_ff * r_ref_rad_s + quadratic_drag_N_m + self._inertia_kg_m2 * ref_rate_rad_s2
                                 - k_v * self._sway_m_s - k_r * r_meas_rad_s)
         self._integral_rad, torque_N_m = _conditional_integral(
             self._integral_rad, error, step_s, k_z, without_integral_N_m, self._limit_N_m

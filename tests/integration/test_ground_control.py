@@ -13,12 +13,14 @@ import socket
 import pytest
 
 from autopilot.mission.wpl import MissionItem, read_wpl
+from autopilot.params import ParamStore
 from gcs_tools import mavlink_client as gcs
 from messages.dialect import load
 
 from .fleet_helpers import BackgroundFleet, scenario
 
 mav = load()
+PF_K2_DEFAULT = ParamStore.definition("PF_K2").default
 # The world runs at this multiple of real time while the test talks to it: fast enough
 # for short tests, slow enough that every ground-station step has sim time to spare.
 TEST_SPEEDUP = 10.0
@@ -213,7 +215,7 @@ def test_a_parameter_set_persists_across_an_autopilot_restart(tmp_path):
         conn, other = connect(f), connect(f, vehicle_id=2)
         try:
             assert gcs.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.45)
-            assert gcs.get_param(other, 2, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)  # untouched
+            assert gcs.get_param(other, 2, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(PF_K2_DEFAULT)  # untouched
         finally:
             conn.close()
             other.close()
@@ -242,7 +244,7 @@ def test_signed_vehicle_accepts_only_correctly_signed_commands(tmp_path):
             hb = _recv(conn, "HEARTBEAT")
             assert hb.get_signed()  # the vehicle signs what it sends
             assert hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
-            assert gcs.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)
+            assert gcs.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(PF_K2_DEFAULT)
         finally:
             conn.close()
 
