@@ -16,6 +16,7 @@ from gcs_tools.client import command
 from gcs_tools.client import core as link
 from gcs_tools.client import mission as mission_proto
 from gcs_tools.client import param as param_proto
+from autopilot.params import ParamStore
 from messages.dialect import load
 from messages.ports import LOOPBACK_HOST
 from messages.units import DEG_E7_PER_DEG
@@ -24,6 +25,7 @@ from messages.wpl import MissionItem, read_wpl
 from .fleet_helpers import BackgroundFleet, scenario
 
 mav = load()
+PF_K2_DEFAULT = ParamStore.definition("PF_K2").default
 # The world runs at this multiple of real time while the test talks to it: fast enough
 # for short tests, slow enough that every ground-station step has sim time to spare.
 TEST_SPEEDUP = 10.0
@@ -218,7 +220,7 @@ def test_a_parameter_set_persists_across_an_autopilot_restart(tmp_path):
         conn, other = connect(f), connect(f, vehicle_id=2)
         try:
             assert param_proto.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.45)
-            assert param_proto.get_param(other, 2, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)  # untouched
+            assert param_proto.get_param(other, 2, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(PF_K2_DEFAULT)  # untouched
         finally:
             conn.close()
             other.close()
@@ -247,7 +249,7 @@ def test_signed_vehicle_accepts_only_correctly_signed_commands(tmp_path):
             hb = _recv(conn, "HEARTBEAT")
             assert hb.get_signed()  # the vehicle signs what it sends
             assert hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
-            assert param_proto.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(0.3)
+            assert param_proto.get_param(conn, VEHICLE, "PF_K2", STEP_TIMEOUT_S) == pytest.approx(PF_K2_DEFAULT)
         finally:
             conn.close()
 
