@@ -14,8 +14,11 @@ import pytest
 
 from autopilot.params import PARAMETERS, ParamStore
 
-_BASE = {"m": {"m": 1}, "s": {"s": 1}, "kg": {"kg": 1}, "rad": {}, "Hz": {"s": -1},
-         "N": {"kg": 1, "m": 1, "s": -2}}
+# Plane angles (rad, deg), information (bit, B: bytes) and counts are dimensionless.
+_BASE = {"m": {"m": 1}, "s": {"s": 1}, "kg": {"kg": 1}, "rad": {}, "deg": {}, "Hz": {"s": -1},
+         "N": {"kg": 1, "m": 1, "s": -2}, "bit": {}, "B": {}}
+#: Logarithmic units (a level against a reference) have no place in a product of dimensions.
+LOGARITHMIC_UNITS = {"dBm"}
 _TOKEN = re.compile(r"^([A-Za-z]+)(-?\d*)$")
 
 
@@ -83,4 +86,5 @@ def test_gain_unit_matches_the_law(name: str, signal: str, term: str) -> None:
 
 def test_every_unit_in_the_registry_parses() -> None:
     for p in PARAMETERS:
-        dims(p.unit)
+        if p.unit not in LOGARITHMIC_UNITS:
+            dims(p.unit)

@@ -77,6 +77,7 @@ class GuidanceControl:
         self.geometry = ThrusterGeometry()
         self._surge = inner_loops.SurgeSpeedPI(law_config.surge_gains(params), self.model)
         self._yaw = law_config.yaw_rate_controller(params, self.model)
+        self._speed_limits_m_s = law_config.speed_reference_limits_m_s(params, self.model)
         self._output = ControlOutput()
         self._cross_track_m = 0.0
 
@@ -110,7 +111,7 @@ class GuidanceControl:
         speed_ref_m_s = self._speeds.speed_reference(t_s, mission.s_m)
         if speed_ref_m_s is None:
             speed_ref_m_s = mission.cruise_speed_m_s
-        lo_m_s, hi_m_s = law_config.speed_reference_limits_m_s(self._params)
+        lo_m_s, hi_m_s = self._speed_limits_m_s
         speed_ref_m_s = min(hi_m_s, max(lo_m_s, speed_ref_m_s))
         force_N = self._surge.update(speed_ref_m_s, est.u_m_s, dt_s)
         torque_N_m = self._yaw.update(pf.yaw_rate_ref_rad_s, est.r_rad_s, est.u_m_s, dt_s)
@@ -141,5 +142,6 @@ class GuidanceControl:
         """Surge and yaw-rate gains are designed at start; a new gain means a new controller."""
         if name.startswith("SPD_"):
             self._surge = inner_loops.SurgeSpeedPI(law_config.surge_gains(self._params), self.model)
+            self._speed_limits_m_s = law_config.speed_reference_limits_m_s(self._params, self.model)
         elif name.startswith("YAW_"):
             self._yaw = law_config.yaw_rate_controller(self._params, self.model)
