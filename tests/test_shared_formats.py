@@ -28,6 +28,7 @@ def test_the_ground_tool_loads_no_autopilot_code(module):
     assert [m for m in loaded if m.split(".")[0] == "autopilot"] == []
 
 
-@pytest.mark.parametrize("module", ["messages.wpl", "messages.param_file", "messages.geodesy"])
+@pytest.mark.parametrize("module", ["messages.wpl", "messages.param_file", "messages.geodesy",
+                                    "messages.optical_plan"])
 def test_a_shared_format_depends_on_no_part_of_the_stack(module):
     assert _stack_modules_after_import(module) == []
