@@ -59,6 +59,8 @@ def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
         etc_check           ETC_CHECK_HZ        coordination: broadcast gamma when the trigger fires
         esc_command         ESC_CMD_RATE_HZ     esc: RawCommand with the last control output
         esc_monitor         ESC_MON_RATE_HZ     esc: which ESCs' status is overdue
+        alignment           OPT_PAN_RATE_HZ     alignment: optical partner, rough and refined beam angle
+        pan_command         OPT_PAN_RATE_HZ     pan: ArrayCommand with the head's angle (once the servo is heard)
         tlm_<message>       its stream rate     ground link: one per telemetry message
 
     The ground link's streams run at their default rates
@@ -89,6 +91,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--signing-key", default=None, metavar="HEX|FILE",
                     help="MAVLink 2 signing key: 64 hex digits, or a file holding them")
     ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
+    ap.add_argument("--fs-root", type=Path, default=None,
+                    help="the vehicle's file root (upload/optical_plan.txt, upload/paths/: the optical schedule)")
     ap.add_argument("--coop-log", type=Path, default=None,
                     help="CSV of every coordination step (gamma, trigger value, broadcasts)")
     return ap.parse_args(argv)
@@ -146,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **BUS_OPTIONS.get(args.can_interface, {}))
     can_port = CanBusPort(bus, CAN_SYNC_TIMEOUT_S)
     coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
-    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log)
+    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log, fs_root=args.fs_root, origin=origin)
     ground = None
     try:
         if not args.no_mavlink:

@@ -15,6 +15,11 @@ import math
 from autopilot.control.alignment import AlignmentGains
 from autopilot.params import ParamStore
 
+#: OPT_ALIGN_MODE values: the rough law alone, or refined by the sweep.
+ALIGN_MODE_ROUGH = 0
+ALIGN_MODE_REFINED = 1
+#: The laws by name, as a launcher or a scenario says them (``--align rough|refined``).
+ALIGN_MODES: dict[str, int] = {"rough": ALIGN_MODE_ROUGH, "refined": ALIGN_MODE_REFINED}
 W_PER_MW = 1e-3
 DB_PER_DECADE_POWER = 10.0
 
@@ -42,3 +47,8 @@ def pan_travel_rad(p: ParamStore) -> float:
 def pan_rate_hz(p: ParamStore) -> float:
     """Rate of the alignment law and of the pan actuator command, Hz."""
     return p["OPT_PAN_RATE_HZ"]
+
+
+def refined(p: ParamStore) -> bool:
+    """Whether the refined alignment (eq. 21) runs on top of the rough one (OPT_ALIGN_MODE)."""
+    return p.get_int("OPT_ALIGN_MODE") == ALIGN_MODE_REFINED

@@ -95,6 +95,9 @@ PARAMETERS: tuple[ParamDef, ...] = (
       "State trigger (eq. 15): floor eps0 of the threshold on |e|^2, as squared along-path error"),
     # --- optical beam alignment on the modem's pan axis (paper section 4) ----------
     P("OPT_PAN_RATE_HZ", "Hz", 10, 1, 50, "Rate of the beam alignment law and of the pan axis actuator command"),
+    P("OPT_ALIGN_MODE", "", 1, 0, 1,
+      "Beam alignment law: 0 rough (eqs. 16-20, the partner's estimated position only), 1 refined "
+      "(eq. 21: the sweep around the rough angle, lock on received power)", integer=True),
     P("OPT_PAN_MAX_DEG", "deg", 170.0, 10.0, 180.0, "Pan axis travel: commands are clamped to +-this angle from the bow"),
     P("OPT_SWP_F_HZ", "Hz", 0.2, 0.01, 2.0,
       "Refined alignment (eq. 21): slower sweep frequency f_sigma; the lower system id of a pair sweeps at 2x"),

@@ -8,6 +8,8 @@ Subsystems, in the order their hooks run (each tick's input, then their task row
     guidance      control task: path following, inner loops, thrust allocation
     coordination  the cooperative session and the acoustic modem; ETC check task
     esc           ESC command and monitor tasks
+    alignment     the optical head's partner and beam angle (rough, refined); alignment task
+    pan           the optical head's pan servo on the CAN bus; pan command task
 
 and then any further subsystems given (a modem, an actuator on the CAN bus attached to the
 same `can` port, ...), in the order given: their rows follow the others in the task table.
@@ -20,20 +22,23 @@ reason it was refused), and takes the vehicle's events (items reached, status te
 Reads: each lockstep tick (`on_tick`). Writes: CAN frames and modem frames (through its
 subsystems), events into its outbox.
 Parameters: those of each subsystem; the task rates CTRL_RATE_HZ, ETC_CHECK_HZ,
-ESC_CMD_RATE_HZ, ESC_MON_RATE_HZ; CAN_NODE_ID.
+ESC_CMD_RATE_HZ, ESC_MON_RATE_HZ, OPT_PAN_RATE_HZ; CAN_NODE_ID.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Protocol, TextIO
 
 from autopilot.coop.session import CoopCommand
 from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.esc_link import EscLink
+from autopilot.links.pan_link import PanLink
 from autopilot.params import ParamStore
 from autopilot.scheduler import Task
+from autopilot.subsystems.alignment import BeamAlignment, OpticalHeadStatus
 from autopilot.subsystems.base import ACCEPTED, CommandResult, Outbox, Subsystem, VehicleEvent, refused
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.coordination import Coordination, CoordinationStatus
@@ -41,7 +46,9 @@ from autopilot.subsystems.esc import EscOutput, EscStatus
 from autopilot.subsystems.guidance import GuidanceControl, GuidanceStatus
 from autopilot.subsystems.mission_manager import WHOLE_MISSION, MissionManager, MissionStatus, VehicleMission
 from autopilot.subsystems.navigation import Navigation, NavigationStatus
+from autopilot.subsystems.pan_axis import PanAxis
 from messages import lockstep as ls
+from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,7 @@ class VehicleStatus:
     guidance: GuidanceStatus
     coordination: CoordinationStatus
     escs: EscStatus
+    optical: OpticalHeadStatus = field(default_factory=OpticalHeadStatus)
 
 
 class VehicleInterface(Protocol):
@@ -76,7 +84,8 @@ class VehicleInterface(Protocol):
 
 class Vehicle:
     def __init__(self, params: ParamStore, can: CanBusPort, acoustic: AcousticLink,
-                 coop_log: TextIO | None = None, extra_subsystems: Sequence[Subsystem] = ()) -> None:
+                 coop_log: TextIO | None = None, extra_subsystems: Sequence[Subsystem] = (),
+                 fs_root: Path | None = None, origin: GeodeticOrigin = DEFAULT_ORIGIN) -> None:
         self._outbox = Outbox()
         self.can = can
         self.esc_link = EscLink(can.bus, params.get_int("CAN_NODE_ID"))
@@ -86,9 +95,15 @@ class Vehicle:
         self.coordination = Coordination(params, acoustic, self.mission, coop_log)
         self.guidance = GuidanceControl(params, self.navigation, self.mission, self.coordination)
         self.esc = EscOutput(params, self.esc_link, self.guidance)
+        self.pan_link = PanLink(can.bus, params.get_int("CAN_NODE_ID"))
+        can.attach(self.pan_link)
+        self.alignment = BeamAlignment(params, self.navigation, self.mission, self.coordination, self._outbox,
+                                       fs_root, origin)
+        self.pan = PanAxis(params, self.pan_link, self.alignment)
+        self.alignment.pan = self.pan
         self.subsystems: tuple[Subsystem, ...] = (
             self.can, self.navigation, self.mission, self.guidance, self.coordination, self.esc,
-            *extra_subsystems)
+            self.alignment, self.pan, *extra_subsystems)
 
     # ------------------------------------------------------------ each tick
     def on_tick(self, tick: ls.Tick) -> None:
@@ -101,7 +116,7 @@ class Vehicle:
 
     def status(self) -> VehicleStatus:
         return VehicleStatus(self.mission.status(), self.navigation.status(), self.guidance.status(),
-                             self.coordination.status(), self.esc.status())
+                             self.coordination.status(), self.esc.status(), self.alignment.status())
 
     def drain_outbox(self) -> tuple[VehicleEvent, ...]:
         return self._outbox.drain()
@@ -166,4 +181,6 @@ def belief(status: VehicleStatus) -> ls.Belief:
         path_length_m=m.path_length_m,
         cross_track_m=status.guidance.cross_track_m,
         mission_state=m.state,
+        optical_partner=status.optical.partner_id,
+        align_state=status.optical.align_state,
     )

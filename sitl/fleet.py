@@ -1,7 +1,7 @@
 """Fleet launcher: one command runs a whole fleet in lockstep SITL.
 
     python -m sitl.fleet [--scenario FILE] [--vehicles N] [--seed K] [--duration S]
-                         [--speedup X|max] [--out DIR] [--no-mission]
+                         [--speedup X|max] [--out DIR] [--no-mission] [--align rough|refined]
 
 Plans each vehicle's lawnmower mission (QGC WPL files in DIR/missions), starts the
 world in this process and one autopilot process per vehicle, runs until every mission
@@ -14,6 +14,7 @@ writes the run folder DIR:
     vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
     optical.csv                 per optical pair and log instant (with the optical link on)
     vehicle_<i>_autopilot.log   the autopilot process's own output
+    vehicle_<i>_fs/             the vehicle's file root (--fs-root): upload/ holds its optical plan
     missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
 
 Ports (all on 127.0.0.1): vehicle i's CAN bus is UDP `can_port_base + i` (sniff it with
@@ -36,6 +37,7 @@ import can
 import numpy as np
 
 from autopilot.mission.waypoints import mission_from_items
+from autopilot.optical_config import ALIGN_MODES
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from messages.angles import wrap_angle_rad
@@ -120,8 +122,12 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
         cmd += ["--signing-key", str(key_file)]
     if mission is not None:
         cmd += ["--mission", str(mission)]
+    fs_root = out_dir / f"vehicle_{vehicle_id}_fs"
+    fs_root.mkdir(parents=True, exist_ok=True)
+    cmd += ["--fs-root", str(fs_root)]
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
+    cmd += ["--set", f"OPT_ALIGN_MODE={ALIGN_MODES[scenario.align]}"]
     logf = open(out_dir / f"vehicle_{vehicle_id}_autopilot.log", "w")
     return subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
@@ -316,6 +322,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-mission", action="store_true", help="start vehicles idle, waiting for a ground station")
     ap.add_argument("--can-port-base", type=int, help="vehicle i's CAN bus is UDP port base + i")
     ap.add_argument("--comms", help="coordination broadcasts: continuous, periodic:HZ, time or state")
+    ap.add_argument("--align", choices=sorted(ALIGN_MODES),
+                    help="beam alignment law of every vehicle for the whole run (default: the scenario's, "
+                         "refined unless it says otherwise)")
     ap.add_argument("--quiet", action="store_true")
     return ap.parse_args(argv)
 
@@ -325,7 +334,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
                          can_port_base=args.can_port_base, no_mission=True if args.no_mission else None,
-                         comms=args.comms)
+                         comms=args.comms, align=args.align)
         scenario = load_scenario(args.scenario, **overrides)
         if args.speedup is not None:
             scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from autopilot.optical_config import ALIGN_MODES
 from autopilot.params import PARAMETERS
 from messages.comms_modes import parse_comms
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
@@ -90,6 +91,9 @@ class Scenario:
     # link: "continuous" (ideal exchange, every control step, no channel), "periodic:HZ",
     # "time" (eq. 14) or "state" (eq. 15).
     comms: str = "state"
+    # Beam alignment law of every vehicle's optical head for the whole run: "rough"
+    # (eqs. 16-20) or "refined" (eq. 21's sweep on top); sets OPT_ALIGN_MODE.
+    align: str = "refined"
     coord_converged_m: float = 1.0   # coordination error at or below which the fleet counts as converged
     coord_steady_after_s: float = 30.0  # steady-state statistics start this long after convergence
     lawnmower: LawnmowerSpec = LawnmowerSpec()
@@ -132,6 +136,11 @@ class Scenario:
         if not UNPRIVILEGED_PORT_MIN <= self.can_port_base <= PORT_MAX - self.vehicles:
             raise ValueError("can_port_base out of range")
         parse_comms(self.comms)
+        if self.align not in ALIGN_MODES:
+            raise ValueError(f"align must be one of {sorted(ALIGN_MODES)}, got {self.align!r}")
+        if "OPT_ALIGN_MODE" in self.autopilot_params:
+            raise ValueError("set the alignment law with the scenario's align key (or --align), "
+                             "not with OPT_ALIGN_MODE in [autopilot_params]")
         if not (self.coord_steady_after_s >= 0 and math.isfinite(self.coord_steady_after_s)):
             raise ValueError("coord_steady_after_s must be a finite time >= 0 s")
         if not (self.coord_converged_m > 0 and math.isfinite(self.coord_converged_m)):

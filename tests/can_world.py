@@ -4,7 +4,8 @@
 python-can's `virtual` backend (in process, frames delivered as they are sent) or the
 project's `udp_loopback` (the backend of the multi-process fleet, frames numbered per
 sender). `CanWorld` holds the world's two ESC nodes (sitl.devices.esc) and a thruster bank,
-takes in what the autopilot sent, and answers with ESC status, exactly as `sitl.world` does.
+and optionally the optical head's pan servo (sitl.devices.pan_servo), takes in what the
+autopilot sent, and answers with their status, exactly as `sitl.world` does.
 No process is started and simulated time is whatever the test passes.
 """
 
@@ -16,6 +17,7 @@ from autopilot.subsystems.can_bus import LockstepBus
 from messages import dronecan as codec
 from messages import lockstep as ls
 from sitl.devices.esc import EscNode, EscParams
+from sitl.devices.pan_servo import PanServoNode
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams
 
 from .vcan_ports import pick_port
@@ -52,8 +54,9 @@ def frames_from(receiver: can.BusABC, sender: can.BusABC) -> list[can.Message]:
 
 
 class CanWorld:
-    def __init__(self, bus: can.BusABC) -> None:
+    def __init__(self, bus: can.BusABC, pan: PanServoNode | None = None) -> None:
         self.bus = bus
+        self.pan = pan
         self.bank = ThrusterBank(1, ThrusterParams(), PHYSICS_DT_S)
         self.escs = [EscNode(nid, k, 0, self.bank, EscParams()) for k, nid in enumerate(codec.ESC_NODE_IDS)]
         self.decoder = codec.TransferDecoder()
@@ -70,6 +73,11 @@ class CanWorld:
                 self.raw_commands.append((decoded.timestamp_s, [int(c) for c in decoded.payload.cmd]))
             for esc in self.escs:
                 esc.on_transfer(t_us, decoded)
+            if self.pan is not None:
+                self.pan.on_transfer(t_us, decoded)
+        if self.pan is not None:
+            for f in self.pan.step(t_us):
+                self.bus.send(f)
         for k, esc in enumerate(self.escs):
             frames = esc.step(t_us, IDLE_THRUST_N)
             if k not in self.silent:

@@ -108,3 +108,19 @@ def test_one_gain_asks_the_same_speed_for_the_same_metres_on_short_and_long_path
     paper_short = speed_behind_a_neighbour_m_s(SHORT_PATH_M, COOP_PAPER_LAW=1)
     paper_long = speed_behind_a_neighbour_m_s(LONG_PATH_M, COOP_PAPER_LAW=1)
     assert CRUISE_M_S < paper_long < paper_short < short
+
+
+def test_gamma_hat_is_the_neighbour_estimate_or_a_stranger_propagated_at_u_L():
+    from autopilot.links.acoustic_link import CoordSample
+    u_L = 0.001
+    s, _ = session(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, vehicle_id=2, u_L=u_L, COOP_DELAY_COMP=1)
+    assert s.gamma_hat(1, START_S) is None and s.gamma_hat(5, START_S) is None   # never heard
+    s.on_sample(CoordSample(1, 0.10, START_S, START_S + 1.0))    # a neighbour
+    s.on_sample(CoordSample(5, 0.20, START_S, START_S + 1.0))    # not in the graph
+    t_s = START_S + 11.0
+    assert s.gamma_hat(1, t_s) == pytest.approx(s.coordinator.neighbour_estimates(t_s)[1])
+    assert s.gamma_hat(1, t_s) == pytest.approx(0.10 + u_L * 11.0)
+    assert s.gamma_hat(5, t_s) == pytest.approx(0.20 + u_L * 11.0)
+    assert 5 not in s.coordinator.neighbour_estimates(t_s)   # the stranger never reaches the law
+    s.on_sample(CoordSample(5, 0.05, START_S - 5.0, START_S + 2.0))   # older than the last: ignored
+    assert s.gamma_hat(5, t_s) == pytest.approx(0.20 + u_L * 11.0)

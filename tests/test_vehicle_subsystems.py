@@ -28,7 +28,8 @@ from .vehicle_rig import CRUISE_M_S, VehicleRig, mission_items
 
 mav = load()
 VEHICLE_TASKS = [("control", "CTRL_RATE_HZ"), ("etc_check", "ETC_CHECK_HZ"),
-                 ("esc_command", "ESC_CMD_RATE_HZ"), ("esc_monitor", "ESC_MON_RATE_HZ")]
+                 ("esc_command", "ESC_CMD_RATE_HZ"), ("esc_monitor", "ESC_MON_RATE_HZ"),
+                 ("alignment", "OPT_PAN_RATE_HZ"), ("pan_command", "OPT_PAN_RATE_HZ")]
 
 
 @pytest.fixture
@@ -109,7 +110,7 @@ def test_one_more_subsystem_adds_its_row_and_gets_every_tick(buses):
     extra = CountingSubsystem(rate_hz=2.0)
     rig = VehicleRig(*buses, extra_subsystems=[extra])
     names = [t.name for t in rig.scheduler.tasks]
-    assert names[:5] == [name for name, _ in VEHICLE_TASKS] + ["optical"]
+    assert names[:len(VEHICLE_TASKS) + 1] == [name for name, _ in VEHICLE_TASKS] + ["optical"]
     rig.run_until(1.0)
     assert len(extra.ticks) == rig.seq and extra.runs == [0.0, 0.5, 1.0]
     assert rig.vehicle.parameter_changed("SPD_KP").accepted and extra.changed == ["SPD_KP"]

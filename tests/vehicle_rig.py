@@ -76,12 +76,13 @@ def make_params(overrides: dict[str, float] | None = None) -> ParamStore:
 
 class VehicleRig:
     def __init__(self, autopilot_bus, world_bus, overrides: dict[str, float] | None = None,
-                 extra_subsystems=(), ground: bool = True) -> None:
+                 extra_subsystems=(), ground: bool = True, fs_root=None, pan=None) -> None:
         self.params = make_params(overrides)
         self.autopilot_bus = autopilot_bus
-        self.world = CanWorld(world_bus)
+        self.world = CanWorld(world_bus, pan)
         self.can = CanBusPort(autopilot_bus, DELIVERY_GUARD_S)
-        self.vehicle = Vehicle(self.params, self.can, AcousticLink(VEHICLE_ID), extra_subsystems=extra_subsystems)
+        self.vehicle = Vehicle(self.params, self.can, AcousticLink(VEHICLE_ID), extra_subsystems=extra_subsystems,
+                               fs_root=fs_root)
         self.endpoint = FakeEndpoint()
         self.ground = GroundLink(self.vehicle, self.params, self.endpoint, DEFAULT_ORIGIN) if ground else None
         self.scheduler = Scheduler(task_table(self.vehicle, self.ground))

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import TextIO
 
 from autopilot import law_config
-from autopilot.coop.coordination import CommGraph, Coordinator
+from autopilot.coop.coordination import CommGraph, Coordinator, NeighbourEstimator
 from autopilot.coop.triggers import trigger_for_mode
 from autopilot.links.acoustic_link import AcousticLink, CoordSample
 from autopilot.params import ParamStore
@@ -85,6 +85,10 @@ class CoopSession:
         self.link = link
         self.received = 0
         self.ignored = 0
+        # Vehicles outside the graph are heard too (the modem broadcasts): their last gamma,
+        # propagated at u_L as a neighbour's, is an estimate for whoever needs one (the optical
+        # head's partner), never an input to the speed law.
+        self._others: dict[int, NeighbourEstimator] = {}
         self._speed_m_s = 0.0
         self._log = csv.writer(log, lineterminator="\n") if log is not None else None
         self._log_file = log
@@ -94,8 +98,19 @@ class CoopSession:
     def on_sample(self, sample: CoordSample) -> None:
         if self.coordinator.on_receive(sample.sender_id, sample.gamma, sample.sampled_s, sample.received_s):
             self.received += 1
-        else:
-            self.ignored += 1
+            return
+        self.ignored += 1
+        if sample.sender_id not in self.coordinator.neighbours and sample.sender_id != self.coordinator.vehicle_id:
+            other = self._others.setdefault(
+                sample.sender_id, NeighbourEstimator(self.u_L_per_s, self.coordinator.params.delay_compensation))
+            other.receive(sample.gamma, sample.sampled_s, sample.received_s)
+
+    def gamma_hat(self, vehicle_id: int, t_s: float) -> float | None:
+        """The estimate of vehicle ``vehicle_id``'s gamma at ``t_s``: a neighbour's ETC estimate
+        (eq. 12), else the last gamma heard from that vehicle propagated at u_L; None if it was
+        never heard."""
+        est = self.coordinator.neighbours.get(vehicle_id) or self._others.get(vehicle_id)
+        return est.estimate(t_s) if est is not None else None
 
     def speed_reference(self, t_s: float, s_m: float) -> float:
         """Control step: sample gamma and return the speed the formation asks for (m/s)."""

@@ -65,6 +65,13 @@ class Coordination:
             return None
         return self._session.speed_reference(t_s, s_m)
 
+    def gamma_hat(self, vehicle_id: int, t_s: float) -> float | None:
+        """The session's estimate of vehicle ``vehicle_id``'s gamma at ``t_s`` (see
+        CoopSession.gamma_hat); None without a session or before that vehicle was heard."""
+        if self._session is None:
+            return None
+        return self._session.gamma_hat(vehicle_id, t_s)
+
     def etc_check_task(self, t_s: float, dt_s: float) -> None:
         """Event-triggered communication: broadcast gamma when the trigger function is >= 0."""
         if self._session is not None and self._mission.running():

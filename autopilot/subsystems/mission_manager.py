@@ -123,6 +123,14 @@ class MissionManager:
     def s_m(self) -> float:
         return self._s_m
 
+    @property
+    def leg_index(self) -> int | None:
+        """The leg the vehicle is on, 0-based (leg k runs from waypoint k to waypoint k + 1 of
+        the path), counted by the waypoints passed; None without a mission of two waypoints."""
+        if self._mission is None or len(self._mission.waypoint_s_m) < 2:
+            return None
+        return min(max(self._next_waypoint - 1, 0), len(self._mission.waypoint_s_m) - 2)
+
     def running(self) -> bool:
         """Armed, started and not paused: the state in which the tasks steer and talk."""
         return self._armed and not self._paused and self._state == ls.MISSION_ACTIVE
