@@ -1,7 +1,7 @@
 """Fleet launcher: one command runs a whole fleet in lockstep SITL.
 
     python -m sitl.fleet [--scenario FILE] [--vehicles N] [--seed K] [--duration S]
-                         [--speedup X|max] [--out DIR] [--no-mission]
+                         [--speedup X|max] [--out DIR] [--no-mission] [--align rough|refined]
 
 Plans each vehicle's lawnmower mission (QGC WPL files in DIR/missions), starts the
 world in this process and one autopilot process per vehicle, runs until every mission
@@ -44,6 +44,7 @@ import can
 import numpy as np
 
 from autopilot.mission.waypoints import mission_from_items
+from autopilot.optical_config import ALIGN_MODES
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from messages.angles import wrap_angle_rad
@@ -135,6 +136,7 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
         cmd += ["--transfer-log", str(out_dir / f"vehicle_{vehicle_id}_transfers.csv")]
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
+    cmd += ["--set", f"OPT_ALIGN_MODE={ALIGN_MODES[scenario.align]}"]
     logf = open(out_dir / f"vehicle_{vehicle_id}_autopilot.log", "w")
     return subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
 
@@ -333,6 +335,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-mission", action="store_true", help="start vehicles idle, waiting for a ground station")
     ap.add_argument("--can-port-base", type=int, help="vehicle i's CAN bus is UDP port base + i")
     ap.add_argument("--comms", help="coordination broadcasts: continuous, periodic:HZ, time or state")
+    ap.add_argument("--align", choices=sorted(ALIGN_MODES),
+                    help="beam alignment law of every vehicle for the whole run (default: the scenario's, "
+                         "refined unless it says otherwise)")
     ap.add_argument("--quiet", action="store_true")
     return ap.parse_args(argv)
 
@@ -342,7 +347,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
                          can_port_base=args.can_port_base, no_mission=True if args.no_mission else None,
-                         comms=args.comms)
+                         comms=args.comms, align=args.align)
         scenario = load_scenario(args.scenario, **overrides)
         if args.speedup is not None:
             scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()

@@ -75,7 +75,8 @@ def test_the_recorder_is_one_more_row_of_the_task_table(buses, tmp_path):
     rig, _, _ = make_rig(buses, tmp_path)
     rows = [(t.name, t.rate_hz) for t in rig.scheduler.tasks]
     assert ("survey_record", rig.params["SURVEY_PING_HZ"]) in rows
-    assert [name for name, _ in rows].index("survey_record") == 4  # right after the vehicle's own rows
+    names = [name for name, _ in rows]
+    assert names.index("survey_record") == names.index("pan_command") + 1  # right after the vehicle's own rows
 
 
 def test_nothing_is_recorded_before_the_mission_runs(buses, tmp_path):

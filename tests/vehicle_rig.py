@@ -76,14 +76,15 @@ def make_params(overrides: dict[str, float] | None = None) -> ParamStore:
 
 class VehicleRig:
     def __init__(self, autopilot_bus, world_bus, overrides: dict[str, float] | None = None,
-                 extra_subsystems=(), ground: bool = True, params: ParamStore | None = None, bulk=None) -> None:
+                 extra_subsystems=(), ground: bool = True, params: ParamStore | None = None, bulk=None,
+                 fs_root=None, pan=None) -> None:
         # params: a store the extra subsystems already hold (else one from the overrides)
         self.params = params if params is not None else make_params(overrides)
         self.autopilot_bus = autopilot_bus
-        self.world = CanWorld(world_bus)
+        self.world = CanWorld(world_bus, pan)
         self.can = CanBusPort(autopilot_bus, DELIVERY_GUARD_S)
         self.vehicle = Vehicle(self.params, self.can, AcousticLink(VEHICLE_ID), extra_subsystems=extra_subsystems,
-                               bulk=bulk)
+                               bulk=bulk, fs_root=fs_root)
         self.endpoint = FakeEndpoint()
         self.ground = GroundLink(self.vehicle, self.params, self.endpoint, DEFAULT_ORIGIN) if ground else None
         self.scheduler = Scheduler(task_table(self.vehicle, self.ground))
