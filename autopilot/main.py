@@ -32,10 +32,10 @@ import can
 
 from autopilot.links.acoustic_link import AcousticLink
 from autopilot.links.ground_link import GroundLink
-from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
-from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.links.lockstep_client import LockstepClient
 from autopilot.links.optical_link import OpticalLink
+from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
+from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
 from autopilot.subsystems.bulk_transfer import BulkTransfer
@@ -95,7 +95,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m autopilot.main", description=__doc__.split("\n")[0])
     ap.add_argument("--vehicle-id", type=int, required=True, help="vehicle id = MAVLink system id (1..255)")
     ap.add_argument("--lockstep", required=True, help="HOST:PORT of the SITL world's lockstep server")
-    ap.add_argument("--can-interface", default="udp_loopback", help="python-can interface (udp_loopback, socketcan, ...)")
+    ap.add_argument("--can-interface", default="udp_loopback",
+                    help="python-can interface (udp_loopback, socketcan, ...)")
     ap.add_argument("--can-channel", required=True, help="python-can channel (udp_loopback: the bus port)")
     ap.add_argument("--mission", type=Path, help="QGC WPL 110 mission file to load at boot")
     ap.add_argument("--params", type=Path, help="parameter file, read at boot and written on every change")
@@ -109,12 +110,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--signing-key", default=None, metavar="HEX|FILE",
                     help="MAVLink 2 signing key: 64 hex digits, or a file holding them")
     ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
-    ap.add_argument("--fs-root", type=Path, default=None,
-                    help="the vehicle's file root (upload/optical_plan.txt, upload/paths/: the optical schedule)")
     ap.add_argument("--coop-log", type=Path, default=None,
                     help="CSV of every coordination step (gamma, trigger value, broadcasts)")
     ap.add_argument("--fs-root", type=Path, default=None,
-                    help="the vehicle's FTP root (survey/, upload/, received/); bulk transfers over the optical modem")
+                    help="the vehicle's file system, served over MAVLink FTP: survey/ (its survey data), "
+                         "upload/ (optical plan, partners' paths), received/ (pulled from optical partners)")
     ap.add_argument("--transfer-log", type=Path, default=None,
                     help="CSV of every optical file transfer event (start, resume, complete, verify_fail, lost)")
     return ap.parse_args(argv)

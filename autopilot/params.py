@@ -21,17 +21,16 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
-
-from messages.param_file import format_param_file, read_param_file
 
 from autopilot.control.vehicle_model import (
     HARDWARE_SURGE_FORCE_N,
     HARDWARE_TOP_SPEED_M_S,
     HARDWARE_YAW_TORQUE_N_M,
 )
+from messages.param_file import format_param_file, read_param_file
 
 PARAM_NAME_MAX_CHARS = 16
 #: How markdown_table marks a parameter that takes effect only at the next start.
@@ -115,14 +114,17 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("COOP_NBR_MASK", "", 0, 0, 16777215,
       "Neighbours in the coordination graph: bit k-1 set = vehicle k (1..24); 0 = the line "
       "graph of the paper's Fig. 6 (vehicles i-1 and i+1)", integer=True),
-    P("COOP_KXI_RATIO", "", 0.5, 0.01, 0.95, "Coordination gain k_xi as a fraction of u_L (< 1 keeps the speed positive)"),
+    P("COOP_KXI_RATIO", "", 0.5, 0.01, 0.95,
+      "Coordination gain k_xi as a fraction of u_L (< 1 keeps the speed positive)"),
     P("COOP_PAPER_LAW", "", 0, 0, 1,
       "1: eq. 11 as printed, tanh of the normalised disagreement (slope 1, the gain shrinks as the "
       "path grows); 0: slope COOP_K_ARC_PER_M on the disagreement in metres", integer=True),
     P("COOP_K_ARC_PER_M", "1/m", 0.4, 1e-4, 100.0,
       "Slope of the speed law's tanh on the arc-length disagreement (k_gamma / L), with COOP_PAPER_LAW 0"),
-    P("COOP_USE_MEAN", "", 0, 0, 1, "1: mean over neighbours in the speed law (DSOR stack), 0: sum (paper)", integer=True),
-    P("COOP_DELAY_COMP", "", 1, 0, 1, "1: compensate each received gamma for its age (sample time in the frame)", integer=True),
+    P("COOP_USE_MEAN", "", 0, 0, 1,
+      "1: mean over neighbours in the speed law (DSOR stack), 0: sum (paper)", integer=True),
+    P("COOP_DELAY_COMP", "", 1, 0, 1,
+      "1: compensate each received gamma for its age (sample time in the frame)", integer=True),
     P("ETC_CHECK_HZ", "Hz", 10, 1, 20, "Rate of the event-triggered communication check (after each control step)",
       reboot_required=True),
     P("ETC_MIN_GAP_S", "s", 1.0, 0.0, 60.0, "Minimum time between two coordination broadcasts (modem airtime)"),
@@ -139,20 +141,24 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("OPT_ALIGN_MODE", "", 1, 0, 1,
       "Beam alignment law: 0 rough (eqs. 16-20, the partner's estimated position only), 1 refined "
       "(eq. 21: the sweep around the rough angle, lock on received power)", integer=True),
-    P("OPT_PAN_MAX_DEG", "deg", 170.0, 10.0, 180.0, "Pan axis travel: commands are clamped to +-this angle from the bow"),
+    P("OPT_PAN_MAX_DEG", "deg", 170.0, 10.0, 180.0,
+      "Pan axis travel: commands are clamped to +-this angle from the bow"),
     P("OPT_SWP_F_HZ", "Hz", 0.2, 0.01, 2.0,
       "Refined alignment (eq. 21): slower sweep frequency f_sigma; the lower system id of a pair sweeps at 2x"),
     P("OPT_SWP_A0_DEG", "deg", 3.0, 0.1, 45.0, "Refined alignment: first sweep amplitude A"),
     P("OPT_SWP_AMAX_DEG", "deg", 20.0, 0.1, 90.0,
       "Refined alignment: largest sweep amplitude (the pan servo must slew 4 pi f_sigma A_max)"),
-    P("OPT_SWP_GROWTH", "", 2.0, 1.0, 10.0, "Refined alignment: A is multiplied by this after two slow periods without lock"),
+    P("OPT_SWP_GROWTH", "", 2.0, 1.0, 10.0,
+      "Refined alignment: A is multiplied by this after two slow periods without lock"),
     P("OPT_LOCK_DBM", "dBm", -36.0, -90.0, 10.0,
       "Received optical power at or above which the beams count as aligned (just above the modem's sensitivity)"),
-    P("OPT_UNLOCK_S", "s", 3.0, 0.0, 60.0, "Time the received power must stay below OPT_LOCK_DBM before the sweep restarts"),
+    P("OPT_UNLOCK_S", "s", 3.0, 0.0, 60.0,
+      "Time the received power must stay below OPT_LOCK_DBM before the sweep restarts"),
     # --- bulk data over the optical link (MAVLink FTP between optical partners) ------
     P("OPT_BULK_HZ", "Hz", 20, 1, 400,
       "Rate of the bulk-transfer task: optical link manager, FTP client and server, optical modem output"),
-    P("OPT_LINK_BPS", "bit/s", 1e6, 1e3, 1e9, "Bit rate of the optical modem (its datasheet): the bulk link's byte budget"),
+    P("OPT_LINK_BPS", "bit/s", 1e6, 1e3, 1e9,
+      "Bit rate of the optical modem (its datasheet): the bulk link's byte budget"),
     P("OPT_LINK_FILL", "", 0.8, 0.05, 1.0,
       "Fraction of OPT_LINK_BPS the bulk link fills (the rest: the modem's own framing and a margin)"),
     P("OPT_LINK_WIN_S", "s", 0.5, 0.05, 10.0,

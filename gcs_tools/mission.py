@@ -38,8 +38,9 @@ import math
 import os
 import socket
 import sys
+from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any, Iterator, Optional, Sequence
+from typing import Any
 
 from gcs_tools import cli_args as arg
 from gcs_tools.cli_args import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, PROG, UsageError
@@ -93,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--vehicles", type=int, required=True, help="number of vehicles")
     p.add_argument("--offsets", type=arg.float_list,
-                   help=f"lateral offsets, m, right of travel (default: {DEFAULT_FORMATION_SPACING_M:g} m apart, centred)")
+                   help="lateral offsets, m, right of travel "
+                        f"(default: {DEFAULT_FORMATION_SPACING_M:g} m apart, centred)")
     p.add_argument("--legs", type=int, default=DEFAULT_LEGS)
     p.add_argument("--leg-length", type=arg.positive, default=DEFAULT_LEG_LENGTH_M, help="m")
     p.add_argument("--lane-spacing", type=arg.positive, default=DEFAULT_LANE_SPACING_M, help="m")
@@ -352,7 +354,7 @@ def _cmd_param_load(args: argparse.Namespace) -> int:
     with _vehicle_link(args, args.vehicle) as conn:
         params = fetch_params(conn, args.vehicle, args.timeout)
         for name, value in wanted:
-            current: Optional[ParamValue] = params.get(name)
+            current: ParamValue | None = params.get(name)
             if current is None:
                 failures.append(f"{name}: the vehicle has no such parameter")
                 continue
@@ -406,7 +408,7 @@ def _cmd_ftp_put(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- main
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     raw = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     try:

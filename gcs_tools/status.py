@@ -18,8 +18,9 @@ import argparse
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence
+from typing import Any
 
 from gcs_tools.cli_args import EXIT_FAILURE, EXIT_OK, PROG, UsageError
 from gcs_tools.client.core import SOURCE_COMPONENT, enum_name
@@ -47,21 +48,21 @@ _CLEAR_SCREEN = "\x1b[H\x1b[2J"
 
 @dataclass
 class _Telemetry:
-    heard_s: Optional[float] = None
-    lat_deg: Optional[float] = None
-    lon_deg: Optional[float] = None
-    north_m: Optional[float] = None
-    east_m: Optional[float] = None
-    speed_m_s: Optional[float] = None
-    mission_seq: Optional[int] = None
-    mission_total: Optional[int] = None
-    armed: Optional[bool] = None
-    state: Optional[str] = None
-    health: Optional[str] = None
-    text: Optional[str] = None
-    gamma: Optional[float] = None   # cooperative path progress (MEDUSA_COORD_STATE)
-    modem_queue: Optional[int] = None  # acoustic modem transmit queue (MEDUSA_MODEM_STATUS)
-    modem_dropped: Optional[int] = None
+    heard_s: float | None = None
+    lat_deg: float | None = None
+    lon_deg: float | None = None
+    north_m: float | None = None
+    east_m: float | None = None
+    speed_m_s: float | None = None
+    mission_seq: int | None = None
+    mission_total: int | None = None
+    armed: bool | None = None
+    state: str | None = None
+    health: str | None = None
+    text: str | None = None
+    gamma: float | None = None   # cooperative path progress (MEDUSA_COORD_STATE)
+    modem_queue: int | None = None  # acoustic modem transmit queue (MEDUSA_MODEM_STATUS)
+    modem_dropped: int | None = None
     optical_partner: int | None = None  # optical head and bulk link (MEDUSA_OPTICAL_STATUS)
     align_state: str | None = None
     optical_link_up: bool | None = None
@@ -184,7 +185,7 @@ def run_status(args: argparse.Namespace) -> int:
     status = FleetStatus(args.vehicles)
     clear = sys.stdout.isatty() and not args.once
     start = time.monotonic()
-    all_heard_at: Optional[float] = None
+    all_heard_at: float | None = None
     next_draw = start + STATUS_REDRAW_S
     try:
         while True:

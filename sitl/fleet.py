@@ -208,10 +208,10 @@ class Fleet:
         while pending:
             try:
                 conn, _ = self.server.accept()
-            except socket.timeout:
+            except TimeoutError:
                 dead = {v: p.poll() for v, p in self.processes.items() if p.poll() is not None}
                 raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {HELLO_TIMEOUT_S} s; "
-                                   f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log")
+                                   f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log") from None
             link = ls.FramedSocket(conn)
             conn.settimeout(self.scenario.lockstep_timeout_s)
             hello = link.recv()

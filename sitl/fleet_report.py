@@ -19,9 +19,10 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
-from typing import Any, Sequence
+from typing import Any
 
 from messages import lockstep as ls
 from messages.units import US_PER_S
@@ -129,12 +130,14 @@ def summary_table(report: dict[str, Any]) -> str:
     for vid, v in sorted(report["vehicles"].items(), key=lambda kv: int(kv[0])):
         rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
         mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
-        rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} {v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
+        rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} "
+                    f"{v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
     fleet = report.get("fleet") or {}
     if fleet.get("converged_s") is not None:
         broadcasts = sum(v.get("broadcasts", 0) for v in report["vehicles"].values())
         rows.append(f"coordination ({report.get('comms')}): converged after {fleet['converged_s']:.1f} s, "
-                    f"error RMS {fleet['coordination_error_rms_m']:.3f} m, max {fleet['coordination_error_max_m']:.3f} m; "
+                    f"error RMS {fleet['coordination_error_rms_m']:.3f} m, "
+                    f"max {fleet['coordination_error_max_m']:.3f} m; "
                     f"{broadcasts} acoustic broadcasts")
     rtf = report["real_time_factor"]
     rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import itertools
 
 import pytest
 
@@ -90,7 +91,7 @@ def test_yaw_rate_controller_is_the_registry_design_scheduled_over_the_speed_ran
     assert lqr.schedule.weights == weights
     speeds = lqr.schedule.speeds_m_s
     assert speeds[0] == 0.0 and speeds[-1] == pytest.approx(HARDWARE_TOP_SPEED_M_S)
-    assert max(b - a for a, b in zip(speeds, speeds[1:])) <= _declared("YAW_SCHED_DU_M_S") + 1e-12
+    assert max(b - a for a, b in itertools.pairwise(speeds)) <= _declared("YAW_SCHED_DU_M_S") + 1e-12
     for design in lqr.schedule.designs:
         assert design == design_yaw_rate_lqr(MODEL, design.cruise_speed_m_s, weights)
 

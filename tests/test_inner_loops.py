@@ -140,7 +140,8 @@ def test_lqr_feedforward_is_steady_state_inversion() -> None:
     # Steady sway from dv = 0 at r = r_ref, then the torque that holds dr = 0 there.
     v_ss = -a[0, 1] * r_ref / a[0, 0]
     n_ss = -(a[1, 0] * v_ss + a[1, 1] * r_ref) / b[1, 0]
-    torque_with_zero_integral = gains.k_feedforward_N_m_s * r_ref - gains.k_sway_N_s * v_ss - gains.k_yaw_rate_N_m_s * r_ref
+    torque_with_zero_integral = (gains.k_feedforward_N_m_s * r_ref - gains.k_sway_N_s * v_ss
+                                 - gains.k_yaw_rate_N_m_s * r_ref)
     assert torque_with_zero_integral == pytest.approx(n_ss, rel=1e-9)
 
 

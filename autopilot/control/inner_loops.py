@@ -36,9 +36,10 @@ and the error would drive it further into saturation, so a long saturation does 
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 import scipy.linalg
@@ -268,7 +269,7 @@ class YawLqrSchedule:
         if not self.designs:
             raise ValueError("a yaw-rate LQR schedule needs at least one design")
         speeds = tuple(g.cruise_speed_m_s for g in self.designs)
-        if any(b <= a for a, b in zip(speeds, speeds[1:])):
+        if any(b <= a for a, b in itertools.pairwise(speeds)):
             raise ValueError(f"design speeds must increase strictly, got {speeds}")
         if any(g.weights != self.designs[0].weights for g in self.designs):
             raise ValueError("every design of a schedule must use the same LQR weights")

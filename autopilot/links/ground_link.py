@@ -29,6 +29,7 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
+from autopilot.coop.session import CoopCommand
 from autopilot.mavlink import telemetry
 from autopilot.mavlink.command_server import CommandServer
 from autopilot.mavlink.endpoint import MavlinkEndpoint
@@ -36,7 +37,6 @@ from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.param_server import PARAM_PROTOCOL_CAPABILITIES, ParamServer
 from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
-from autopilot.coop.session import CoopCommand
 from autopilot.subsystems.base import CommandResult, ItemReached, StatusText
 from autopilot.subsystems.mission_manager import FIRST_ITEM, vehicle_mission
 from autopilot.vehicle import VehicleInterface, VehicleStatus
@@ -336,7 +336,8 @@ class GroundLink:
         rate_hz = default_hz if interval_us == INTERVAL_DEFAULT_US else US_PER_S / interval_us
         if interval_us < INTERVAL_DISABLED_US or not math.isfinite(rate_hz) or rate_hz > self.loop_rate_hz:
             self.statustext(mav.MAV_SEVERITY_WARNING,
-                            f"message {msg_id}: interval {interval_us} us is faster than the {self.loop_rate_hz:g} Hz loop")
+                            f"message {msg_id}: interval {interval_us} us is faster than the "
+                            f"{self.loop_rate_hz:g} Hz loop")
             return mav.MAV_RESULT_DENIED
         task.set_rate(rate_hz)
         task.enabled = True

@@ -29,8 +29,9 @@ from __future__ import annotations
 import math
 import os
 import struct
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from autopilot.params import PARAM_NAME_MAX_CHARS, ParamError, ParamStore
 from messages.dialect import load

@@ -315,7 +315,7 @@ def firmware_version(mav: ModuleType | None = None) -> int:
     parts = [int(p) if p.isdigit() else 0 for p in text.split(".")[:_VERSION_PARTS]]
     parts += [0] * (_VERSION_PARTS - len(parts))
     version = mav.FIRMWARE_VERSION_TYPE_DEV
-    for part, shift in zip(parts, _VERSION_BYTE_SHIFTS):
+    for part, shift in zip(parts, _VERSION_BYTE_SHIFTS, strict=True):
         version |= min(part, _BYTE_MAX) << shift
     return version
 
@@ -332,7 +332,7 @@ def autopilot_version(system_id: int, capabilities: int, mav: ModuleType | None 
         raise ValueError("PARAM_ENCODE_BYTEWISE and PARAM_ENCODE_C_CAST are mutually exclusive")
     cls = mav.MAVLink_autopilot_version_message
     # The *_custom_version fields hold a git hash prefix; we have none to report.
-    no_hash = [0] * dict(zip(cls.ordered_fieldnames, cls.lengths))["flight_custom_version"]
+    no_hash = [0] * dict(zip(cls.ordered_fieldnames, cls.lengths, strict=True))["flight_custom_version"]
     return _encoder(mav).autopilot_version_encode(
         required_capabilities(mav) | capabilities, firmware_version(mav), 0, 0, 0,
         no_hash, no_hash, no_hash, 0, 0, system_id)

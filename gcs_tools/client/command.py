@@ -13,10 +13,17 @@ MAV_RESULT_IN_PROGRESS the step restarts without resending.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 from gcs_tools.client.core import (
-    DEFAULT_TIMEOUT_S, FLOAT32_MAX, TARGET_COMPONENT, GcsError, Peer, enum_name, mav,
+    DEFAULT_TIMEOUT_S,
+    FLOAT32_MAX,
+    TARGET_COMPONENT,
+    GcsError,
+    Peer,
+    enum_name,
+    mav,
 )
 from messages.units import MS_PER_S
 
@@ -71,7 +78,7 @@ def request_message(peer: Peer, message_id: int, types: Sequence[str],
     conn, system_id = peer.conn, peer.system_id
     deadline = peer.now_s() + peer.timeout_s
     attempt = 0
-    refusal: Optional[int] = None
+    refusal: int | None = None
 
     def wanted(msg: Any) -> bool:
         if msg.get_type() == "COMMAND_ACK":
@@ -139,7 +146,8 @@ def _coop_params(start_time_s: float, formation_speed: float, comms_mode: int,
     return [start_time_s, formation_speed, float(comms_mode), periodic_rate_hz]
 
 
-def coop_start_results(conns: Mapping[int, Any] | Iterable[tuple[int, Any]], start_time_s: float, formation_speed: float = 0.0,
+def coop_start_results(conns: Mapping[int, Any] | Iterable[tuple[int, Any]], start_time_s: float,
+                       formation_speed: float = 0.0,
                        comms_mode: int = mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED,
                        periodic_rate_hz: float = 0.0, timeout_s: float = DEFAULT_TIMEOUT_S,
                        ) -> dict[int, int | GcsError]:

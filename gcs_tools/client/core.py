@@ -21,7 +21,8 @@ from __future__ import annotations
 import math
 import struct
 import time
-from typing import Any, Callable, Optional, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN, load
 from messages.dialect import connection as mav_connection
@@ -87,7 +88,7 @@ class Peer:
         self.system_id = system_id
         self.timeout_s = float(timeout_s)
         self.resend_s = self.timeout_s / (1 + RESEND_RETRIES)
-        self.last_text: Optional[str] = None
+        self.last_text: str | None = None
         self.own_system = conn.mav.srcSystem
 
     @staticmethod
@@ -113,7 +114,7 @@ class Peer:
         return target in (0, self.own_system)
 
     def recv(self, types: Sequence[str], deadline_s: float,
-             accept: Optional[Callable[[Any], bool]] = None) -> Optional[Any]:
+             accept: Callable[[Any], bool] | None = None) -> Any | None:
         """Next message of ``types`` from the vehicle passing ``accept``, or None at deadline."""
         wanted = list(types) + ["STATUSTEXT"]
         while True:
@@ -152,7 +153,7 @@ class Peer:
 
 def vehicle_connection(system_id: int, host: str = LOOPBACK_HOST, port_base: int = MAVLINK_PORT_BASE,
                        source_system: int = DEFAULT_SOURCE_SYSTEM,
-                       signing_key: Optional[bytes] = None) -> Any:
+                       signing_key: bytes | None = None) -> Any:
     """udpout connection to vehicle ``system_id`` at host:(port_base + id), signing if a
     32-byte key is given, announced with one GCS HEARTBEAT.  GcsError on a bad id or port."""
     if not _valid_system_id(system_id):

@@ -19,10 +19,18 @@ Parameters: ``timeout_s``, the budget of one protocol step (see core).
 from __future__ import annotations
 
 import math
-from typing import Any, Optional, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from gcs_tools.client.core import (
-    DEFAULT_TIMEOUT_S, FLOAT32_MAX, TARGET_COMPONENT, GcsError, Peer, enum_name, f32, mav,
+    DEFAULT_TIMEOUT_S,
+    FLOAT32_MAX,
+    TARGET_COMPONENT,
+    GcsError,
+    Peer,
+    enum_name,
+    f32,
+    mav,
     same_float,
 )
 from messages.units import DEG_E7_PER_DEG
@@ -157,7 +165,7 @@ def upload_mission(conn: Any, system_id: int, items: Sequence[MissionItem],
             w["autocontinue"], w["param1"], w["param2"], w["param3"], w["param4"],
             w["x"], w["y"], w["z"], MISSION_TYPE)
 
-    last_sent: Optional[int] = None  # None: MISSION_COUNT is the last thing sent
+    last_sent: int | None = None  # None: MISSION_COUNT is the last thing sent
     requested: set[int] = set()
     send_count()
     deadline = peer.now_s() + peer.timeout_s
@@ -244,7 +252,7 @@ def verify_mission(conn: Any, system_id: int, items: Sequence[MissionItem],
     got = _download_raw(conn, system_id, timeout_s)
     if len(got) != len(items):
         raise GcsError(f"vehicle {system_id} holds {len(got)} mission items, expected {len(items)}")
-    for expected, msg in zip(items, got):
+    for expected, msg in zip(items, got, strict=True):
         diffs = _differences(expected, msg)
         if diffs:
             raise GcsError(f"vehicle {system_id}: downloaded {_item_label(expected)} differs "

@@ -15,12 +15,20 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any, Iterable, Optional
+from typing import Any
 
 from gcs_tools.client.command import request_message
 from gcs_tools.client.core import (
-    DEFAULT_TIMEOUT_S, FLOAT32_MAX, TARGET_COMPONENT, GcsError, Peer, enum_name, f32, mav,
+    DEFAULT_TIMEOUT_S,
+    FLOAT32_MAX,
+    TARGET_COMPONENT,
+    GcsError,
+    Peer,
+    enum_name,
+    f32,
+    mav,
     same_float,
 )
 from messages.units import BITS_PER_BYTE
@@ -60,7 +68,7 @@ def _bits(raw: float) -> int:
     return struct.unpack("<I", struct.pack("<f", raw))[0]
 
 
-def _bytewise_int(raw: float, param_type: int) -> Optional[int]:
+def _bytewise_int(raw: float, param_type: int) -> int | None:
     """The integer bytewise-encoded in raw, or None if raw is not a clean bytewise value."""
     size, signed = _INT_LAYOUT[param_type]
     bits = _bits(raw)
@@ -129,7 +137,7 @@ def get_param(conn: Any, system_id: int, name: str, timeout_s: float = DEFAULT_T
     return read_param(conn, system_id, name, timeout_s).value
 
 
-def _vehicle_param_encoding(peer: Peer) -> Optional[str]:
+def _vehicle_param_encoding(peer: Peer) -> str | None:
     """C cast or bytewise from AUTOPILOT_VERSION.capabilities; None if it does not say."""
     try:
         msg = request_message(peer, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, ["AUTOPILOT_VERSION"],
@@ -150,7 +158,7 @@ def _equal_on_wire(a: float, b: float, param_type: int) -> bool:
 
 
 def set_param(conn: Any, system_id: int, name: str, value: float,
-              timeout_s: float = DEFAULT_TIMEOUT_S, current: Optional[ParamValue] = None) -> float:
+              timeout_s: float = DEFAULT_TIMEOUT_S, current: ParamValue | None = None) -> float:
     """PARAM_SET ``name`` = ``value``; returns the value the vehicle echoes.
 
     ``current`` (from read_param/fetch_params) gives the type and old value; without it the
@@ -175,7 +183,7 @@ def set_param(conn: Any, system_id: int, name: str, value: float,
     send()
     deadline = peer.now_s() + peer.timeout_s
     next_resend = peer.now_s() + peer.resend_s
-    other: Optional[ParamValue] = None
+    other: ParamValue | None = None
     while True:
         msg = peer.recv(["PARAM_VALUE"], min(deadline, next_resend), lambda m: m.param_id == name)
         now = peer.now_s()

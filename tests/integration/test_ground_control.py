@@ -12,11 +12,11 @@ import socket
 
 import pytest
 
+from autopilot.params import ParamStore
 from gcs_tools.client import command
 from gcs_tools.client import core as link
 from gcs_tools.client import mission as mission_proto
 from gcs_tools.client import param as param_proto
-from autopilot.params import ParamStore
 from messages.dialect import load
 from messages.ports import LOOPBACK_HOST
 from messages.units import DEG_E7_PER_DEG
@@ -131,7 +131,8 @@ def test_an_upload_that_stops_half_way_is_cancelled_and_the_old_mission_stays(fl
         it = good[0]
         conn.mav.mission_item_int_send(VEHICLE, mav.MAV_COMP_ID_AUTOPILOT1, 0, it.frame, it.command, 0, 1,
                                        it.param1, it.param2, it.param3, it.param4,
-                                       round(it.x * DEG_E7_PER_DEG), round(it.y * DEG_E7_PER_DEG), it.z, mav.MAV_MISSION_TYPE_MISSION)
+                                       round(it.x * DEG_E7_PER_DEG), round(it.y * DEG_E7_PER_DEG), it.z,
+                                       mav.MAV_MISSION_TYPE_MISSION)
         # Now the ground station goes silent: the vehicle asks again for item 1 after its
         # timeout, a few times, then gives up.
         re_requests = 0
@@ -153,19 +154,27 @@ def test_commands_answer_with_the_protocol_result(fleet):
     conn = connect(fleet, vehicle_id=2)
     try:
         mission_proto.clear_mission(conn, 2, STEP_TIMEOUT_S)
-        assert command.send_command(conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
         hb = _recv(conn, "HEARTBEAT")
         assert hb.type == mav.MAV_TYPE_SUBMARINE
         # not allowed now: there is no mission to start
-        assert command.send_command(conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
-        assert command.send_command(conn, 2, mav.MAV_CMD_MEDUSA_COOP_START, [0, 0, 3, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_MEDUSA_COOP_START, [0, 0, 3, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_DENIED
         # a command this vehicle does not implement at all
-        assert command.send_command(conn, 2, mav.MAV_CMD_DO_FLIGHTTERMINATION, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_UNSUPPORTED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_DO_FLIGHTTERMINATION, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_UNSUPPORTED
         mission_proto.upload_mission(conn, 2, planned_items(fleet, 2), STEP_TIMEOUT_S)
-        assert command.send_command(conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-        assert command.send_command(conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-        assert command.send_command(conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
-        assert command.send_command(conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_MISSION_START, [0, 0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_DO_PAUSE_CONTINUE, [1], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
+        assert command.send_command(
+            conn, 2, mav.MAV_CMD_COMPONENT_ARM_DISARM, [0], STEP_TIMEOUT_S) == mav.MAV_RESULT_ACCEPTED
     finally:
         conn.close()
 
