@@ -52,3 +52,8 @@ def pan_rate_hz(p: ParamStore) -> float:
 def refined(p: ParamStore) -> bool:
     """Whether the refined alignment (eq. 21) runs on top of the rough one (OPT_ALIGN_MODE)."""
     return p.get_int("OPT_ALIGN_MODE") == ALIGN_MODE_REFINED
+
+
+def refine_range_m(p: ParamStore) -> float:
+    """Estimated range to the partner beyond which the refinement does not sweep, m."""
+    return p["OPT_REFINE_RNG_M"]

@@ -98,6 +98,9 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("OPT_ALIGN_MODE", "", 1, 0, 1,
       "Beam alignment law: 0 rough (eqs. 16-20, the partner's estimated position only), 1 refined "
       "(eq. 21: the sweep around the rough angle, lock on received power)", integer=True),
+    P("OPT_REFINE_RNG_M", "m", 2.0, 0.1, 100.0,
+      "Refined alignment sweeps only while the partner's estimated range is at most this (beyond, "
+      "the link cannot close and the head holds the rough angle)"),
     P("OPT_PAN_MAX_DEG", "deg", 170.0, 10.0, 180.0, "Pan axis travel: commands are clamped to +-this angle from the bow"),
     P("OPT_SWP_F_HZ", "Hz", 0.2, 0.01, 2.0,
       "Refined alignment (eq. 21): slower sweep frequency f_sigma; the lower system id of a pair sweeps at 2x"),

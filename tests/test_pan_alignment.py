@@ -32,6 +32,7 @@ from messages.medusa_dialect import (
     MEDUSA_ALIGN_STATE_IDLE,
     MEDUSA_ALIGN_STATE_LOCKED,
     MEDUSA_ALIGN_STATE_ROUGH,
+    MEDUSA_ALIGN_STATE_SWEEPING,
 )
 from messages.optical_plan import write_optical_plan
 from messages.units import US_PER_S
@@ -399,7 +400,8 @@ def _bright_when_aligned(rig: AlignRig, true_bearing_rad: float, tolerance_rad: 
 def test_the_refined_law_finds_a_bias_the_rough_one_keeps(tmp_path, mode, locks):
     write_plan(tmp_path, [(1, 0, 1)])
     write_partner(tmp_path, 1)
-    rig = AlignRig(tmp_path, {"OPT_ALIGN_MODE": mode})
+    # the test's partner is 10 m away: let the refinement work at that range
+    rig = AlignRig(tmp_path, {"OPT_ALIGN_MODE": mode, "OPT_REFINE_RNG_M": 20.0})
     rig.coord.gamma = {1: 0.5}                    # estimated abeam (rough: -90 deg)...
     true_bearing_rad = -math.pi / 2 + math.radians(8.0)   # ...truly 8 deg further forward
     tolerance_rad = math.radians(3.0)
@@ -455,3 +457,17 @@ def test_the_vehicle_points_its_head_at_the_partner_and_reports_it(buses, tmp_pa
     b = belief(v.status())
     assert (b.optical_partner, b.align_state) == (2, MEDUSA_ALIGN_STATE_ROUGH)
     assert sum(servo.rejected.values()) == 0
+
+
+def test_beyond_the_refine_range_the_head_holds_the_rough_angle(tmp_path):
+    write_plan(tmp_path, [(1, 0, 1)])
+    write_partner(tmp_path, 1)                      # 10 m to the west: far beyond
+    rig = AlignRig(tmp_path, {"OPT_REFINE_RNG_M": 9.0})
+    rig.coord.gamma = {1: 0.5}
+    rig.power_dbm = DARK_DBM
+    rig.run(20.0)
+    assert rig.align.status().align_state == MEDUSA_ALIGN_STATE_ROUGH
+    assert rig.align.pan_target_rad() == pytest.approx(-math.pi / 2)
+    rig.params.set("OPT_REFINE_RNG_M", 11.0, persist=False)   # now within: dark power starts a sweep
+    rig.run(5.0)
+    assert rig.align.status().align_state == MEDUSA_ALIGN_STATE_SWEEPING

@@ -22,6 +22,8 @@ Each run of the alignment task (before the pan command, at the same rate):
 4. With OPT_ALIGN_MODE refined, the sweep state machine (`BeamAligner`, eq. 21) on top,
    fed with the last photodiode reading of the optical modem (dBm, from the tick): the end
    with the lower system id sweeps at twice OPT_SWP_F_HZ. A new partner starts a new aligner.
+   While the partner's estimated range is beyond OPT_REFINE_RNG_M the link cannot close, so
+   no power will ever answer a sweep: the aligner is reset and the head holds the rough angle.
 5. The pan target (angle from the bow) for the pan axis, clamped to +-OPT_PAN_MAX_DEG.
 
 The head is taken to sit at the vehicle's reference point (the autopilot has no mounting
@@ -31,7 +33,7 @@ Reads: the mission's state and leg, the navigation estimate, the coordination se
 estimates, the photodiode readings (each tick), the pan servo's feedback, the plan and path
 files. Writes: the pan target (`pan_target_rad`), `OpticalHeadStatus`, STATUSTEXTs.
 Rate: OPT_PAN_RATE_HZ. Parameters: OPT_ALIGN_MODE, OPT_PAN_MAX_DEG, OPT_SWP_*, OPT_LOCK_DBM,
-OPT_UNLOCK_S, MIS_SPEED_M_S (the partners' mission speed when their file sets none).
+OPT_UNLOCK_S, OPT_REFINE_RNG_M, MIS_SPEED_M_S (the partners' mission speed when their file sets none).
 """
 
 from __future__ import annotations
@@ -187,15 +189,21 @@ class BeamAlignment:
             mission = self._mission.status()
             gamma_hat = mission.s_m / mission.path_length_m if mission.path_length_m > 0.0 else None
         rough_rad = None
+        range_m = math.inf
         if est is not None and est.valid and gamma_hat is not None and math.isfinite(gamma_hat):
             p_hat = law.neighbour_estimate_ne_m(path.point, path.length_m, gamma_hat)
             rough_rad = law.beam_angle_rad((est.north_m, est.east_m), p_hat)
+            range_m = math.hypot(p_hat[0] - est.north_m, p_hat[1] - est.east_m)
         if est is None or rough_rad is None:
             self._state = MEDUSA_ALIGN_STATE_ROUGH
             self._target_rad = None   # nothing to point at yet: hold
             return
-        power_W = optical_config.dbm_to_W(self._power_dbm) if math.isfinite(self._power_dbm) else math.nan
-        beam_rad = self._aligner.update(t_s, rough_rad, power_W)
+        if range_m > optical_config.refine_range_m(self._params):
+            self._aligner.reset()
+            beam_rad = rough_rad
+        else:
+            power_W = optical_config.dbm_to_W(self._power_dbm) if math.isfinite(self._power_dbm) else math.nan
+            beam_rad = self._aligner.update(t_s, rough_rad, power_W)
         self._state = _STATES[self._aligner.state]
         self._target_rad = law.clamp_pan_rad(law.pan_command_rad(beam_rad, est.psi_rad),
                                              optical_config.pan_travel_rad(self._params))
