@@ -82,6 +82,30 @@ def _error_name(code: int) -> str:
         return f"FTP error {code}"
 
 
+class _CreateFirstMAVFTP(mavftp.MAVFTP):
+    """pymavlink's MAVFTP, except that a put writes only after its CreateFile is answered.
+
+    MAVFTP's idle task sends the first WriteFile blocks after 0.1 s of quiet even while the
+    CreateFile is still unanswered; on a vehicle that answers later than that, those writes
+    find no session (InvalidSession) and a refused CreateFile is reported as InvalidSession
+    instead of its own NAK. The overrides use MAVFTP's name-mangled hooks, the only way in.
+    """
+
+    def cmd_put(self, args: list[str], fh: Any = None, callback: Any = None,
+                progress_callback: Any = None) -> Any:
+        self._create_answered = False
+        return super().cmd_put(args, fh=fh, callback=callback, progress_callback=progress_callback)
+
+    def _MAVFTP__handle_create_file_reply(self, op: Any, m: Any) -> Any:
+        self._create_answered = True
+        return super()._MAVFTP__handle_create_file_reply(op, m)
+
+    def _MAVFTP__send_more_writes(self, completed_reply: Any = None) -> None:
+        if not getattr(self, "_create_answered", True):
+            return  # the idle task's early writes: wait for CreateFile's answer
+        super()._MAVFTP__send_more_writes(completed_reply)
+
+
 class VehicleFtp:
     """pymavlink's MAVFTP on one vehicle's connection (see module docstring)."""
 
@@ -91,7 +115,7 @@ class VehicleFtp:
         self.timeout_s = float(timeout_s)
         self._settings = ftp_settings(self.timeout_s)
         # MAVFTP resets the vehicle's sessions for us before anything else.
-        self.ftp = mavftp.MAVFTP(conn, system_id, target_component, settings=self._settings)
+        self.ftp = _CreateFirstMAVFTP(conn, system_id, target_component, settings=self._settings)
 
     def _budget_s(self, size_bytes: int) -> float:
         return max(self.timeout_s, self._settings.idle_detection_time) + 1.0 + size_bytes / MIN_TRANSFER_RATE_B_S
