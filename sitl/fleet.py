@@ -58,6 +58,7 @@ from sitl.fleet_report import ProcessMetrics, build_report, measure_processes, s
 from sitl.ground_setup import GroundSetup, optical_uploads
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.path_geometry import ReferencePath, reference_path
+from sitl.progress import PERCENT, ProgressDisplay, ProgressSample
 from sitl.run_log import RunLog
 from sitl.scenario import Scenario, load_scenario, parse_speedup
 from sitl.world import AutopilotEndpoint, World
@@ -158,9 +159,15 @@ class Fleet:
         self.uploads: dict[int, FsPath] = {}  # vehicle id -> mission file the ground station uploads
         self.wall_time_s = 0.0
         self.process_metrics = ProcessMetrics()
+        self.display: ProgressDisplay | None = None
+        self._run_started_s = 0.0
 
     def say(self, text: str) -> None:
-        if not self.quiet:
+        if self.quiet:
+            return
+        if self.display is not None:
+            self.display.write(text)
+        else:
             print(text, file=sys.stderr, flush=True)
 
     def start(self) -> None:
@@ -228,13 +235,18 @@ class Fleet:
     def run(self) -> None:
         assert self.world is not None
         self.world.on_progress = self._progress
-        t0 = wall_clock_s()
+        t0 = self._run_started_s = wall_clock_s()
+        if not self.quiet:
+            self.display = ProgressDisplay(sys.stderr, self.scenario.duration_s)
         try:
             if self.uploads:
                 self._ground_setup()
             self.world.run(self.scenario.duration_s)
         finally:
             self.wall_time_s = wall_clock_s() - t0
+            if self.display is not None:
+                self.display.close()
+                self.display = None
             self._measure_processes()
 
     def _ground_setup(self) -> None:
@@ -244,7 +256,8 @@ class Fleet:
         world = self.world
         # One formation speed for the fleet: the cruise speed over the mean path length.
         lengths = [p.length_m for p in self.paths]
-        files = optical_uploads(sc.vehicles, self.uploads, self.out_dir / "missions") if sc.optical.enabled else {}
+        files = (optical_uploads(sc.vehicles, self.uploads, self.out_dir / "missions", sc.optical_plans())
+                 if sc.optical.enabled else {})
         setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)), files)
         world.pacer = Pacer(sc.setup_speedup)
         setup.start()
@@ -263,16 +276,25 @@ class Fleet:
         world.pacer = Pacer(sc.speedup)
 
     def _progress(self, world: World) -> None:
-        parts = []
+        if self.display is None:
+            return
+        shares, down = [], 0
         for vid in range(1, world.n + 1):
             ap = world.autopilots.get(vid - 1)
             if ap is None or not ap.alive:
-                parts.append(f"v{vid}: down")
-            else:
-                b = ap.belief
-                pct = 100.0 * b.s_m / b.path_length_m if b.path_length_m else 0.0
-                parts.append(f"v{vid}: {pct:5.1f}%")
-        self.say(f"t={world.t_s:7.1f} s  " + "  ".join(parts))
+                down += 1
+            elif ap.belief.path_length_m:
+                shares.append(PERCENT * ap.belief.s_m / ap.belief.path_length_m)
+        errors = self.run_log.coordination.errors_m if self.run_log is not None else []
+        broadcasts = (sum(self.acoustic.status(i).sent for i in range(world.n))
+                      if self.acoustic is not None else 0)
+        optical = world.optical
+        self.display.update(ProgressSample(
+            t_s=world.t_s, wall_s=wall_clock_s() - self._run_started_s,
+            progress_min_pct=min(shares) if shares else None, progress_max_pct=max(shares) if shares else None,
+            vehicles_down=down, coordination_error_m=errors[-1] if errors else None, broadcasts=broadcasts,
+            optical_up=optical.links_up(world.t_us) if optical is not None else None,
+            optical_pairs=optical.pair_count if optical is not None else 0))
 
     def _measure_processes(self) -> None:
         live = [p.pid for p in self.processes.values() if p.poll() is None]

@@ -13,7 +13,8 @@ margin": the vehicles sit still until then whatever the setup's wall-clock timin
 a run stays the same run for the same seed. If the setup is not done by then, the fleet
 stops with an error saying so.
 
-Optical uploads (the rule of messages.optical_plan's default_plan): vehicle i gets
+Optical uploads (the scenario's ``[optical_plan]``, else the rule of messages.optical_plan's
+default_plan): vehicle i gets
 ``upload/optical_plan.txt``, its schedule for the legs of its own mission, and
 ``upload/paths/vehicle_<j>.waypoints``, the mission file of every partner j in it. The plans
 are also written into the run folder (``plans_dir``), so the run shows what was put on board.
@@ -36,7 +37,7 @@ from gcs_tools.client.ftp import VehicleFtp
 from gcs_tools.client.mission import upload_mission, verify_mission
 from messages.comms_modes import parse_comms
 from messages.dialect import load
-from messages.optical_plan import default_plan, write_optical_plan
+from messages.optical_plan import PlanEntry, default_plan, write_optical_plan
 from messages.ports import LOOPBACK_HOST
 from messages.signing_key import signing_key_from_hex
 from messages.wpl import MissionItem, read_wpl
@@ -64,14 +65,23 @@ def mission_legs(items: Sequence[MissionItem]) -> int:
     return max(0, len(waypoints) - 1)
 
 
-def optical_uploads(n_vehicles: int, mission_files: Mapping[int, Path], plans_dir: Path) -> dict[int, list[FileUpload]]:
-    """Each vehicle's optical plan (written into ``plans_dir``) and its partners' missions."""
+def optical_uploads(n_vehicles: int, mission_files: Mapping[int, Path], plans_dir: Path,
+                    plans: Mapping[int, Sequence[PlanEntry]] | None = None) -> dict[int, list[FileUpload]]:
+    """Each vehicle's optical plan (written into ``plans_dir``) and its partners' missions.
+
+    ``plans`` (the scenario's ``[optical_plan]``) replaces the default lane rule: a vehicle it
+    leaves out gets an empty plan (no partner)."""
     plans_dir.mkdir(parents=True, exist_ok=True)
     uploads: dict[int, list[FileUpload]] = {}
     for vid, mission in sorted(mission_files.items()):
-        plan = default_plan(vid, n_vehicles, mission_legs(read_wpl(mission)))
+        if plans is None:
+            plan = default_plan(vid, n_vehicles, mission_legs(read_wpl(mission)))
+            why = "the default lane rule"
+        else:
+            plan = list(plans.get(vid, []))
+            why = "the scenario's [optical_plan]"
         local_plan = plans_dir / f"vehicle_{vid}_optical_plan.txt"
-        write_optical_plan(local_plan, plan, comment=f"vehicle {vid} of {n_vehicles}: the default lane rule")
+        write_optical_plan(local_plan, plan, comment=f"vehicle {vid} of {n_vehicles}: {why}")
         files = [FileUpload(mission_files[j], f"{REMOTE_PATHS_DIR}/vehicle_{j}.waypoints")
                  for j in sorted({entry.partner for entry in plan})]
         uploads[vid] = [*files, FileUpload(local_plan, REMOTE_OPTICAL_PLAN)]

@@ -16,6 +16,7 @@ from typing import Any
 from autopilot.optical_config import ALIGN_MODES
 from autopilot.params import PARAMETERS
 from messages.comms_modes import parse_comms
+from messages.optical_plan import OpticalPlanError, PlanEntry, parse_optical_plan
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
 from messages.signing_key import SigningKeyError, signing_key_from_hex
 from sitl.acoustic.medium import AcousticParams
@@ -109,6 +110,10 @@ class Scenario:
     # pan servo, which exists only with the optical link.
     optical: OpticalSpec = OpticalSpec()
     pan: PanServoParams = PanServoParams()
+    # The optical schedule the ground uploads, vehicle id (a string, as TOML keys are) ->
+    # plan text in the format of messages.optical_plan. Empty: the default lane rule for
+    # every vehicle; given: exactly these plans, a vehicle left out has no optical partner.
+    optical_plan: dict[str, str] = field(default_factory=dict)
 
     def offsets_m(self) -> list[float]:
         if self.formation_offsets_m:
@@ -118,6 +123,26 @@ class Scenario:
             return list(self.formation_offsets_m[: self.vehicles])
         centre = (self.vehicles - 1) / 2.0
         return [(i - centre) * self.formation_spacing_m for i in range(self.vehicles)]
+
+    def optical_plans(self) -> dict[int, list[PlanEntry]] | None:
+        """The ``[optical_plan]`` table parsed per vehicle id, or None for the default rule."""
+        if not self.optical_plan:
+            return None
+        plans: dict[int, list[PlanEntry]] = {}
+        for key, text in self.optical_plan.items():
+            if not (str(key).isascii() and str(key).isdigit() and 1 <= int(key) <= self.vehicles):
+                raise ValueError(f"[optical_plan] key {key!r} is not a vehicle id 1..{self.vehicles}")
+            if not isinstance(text, str):
+                raise ValueError(f"[optical_plan] {key}: the plan must be a string of plan lines")
+            try:
+                plans[int(key)] = parse_optical_plan(text, int(key))
+            except OpticalPlanError as exc:
+                raise ValueError(f"[optical_plan] vehicle {key}: {exc}") from None
+            for entry in plans[int(key)]:
+                if entry.partner > self.vehicles:
+                    raise ValueError(f"[optical_plan] vehicle {key}: partner {entry.partner} is not "
+                                     f"in a fleet of {self.vehicles}")
+        return plans
 
     def start(self, index: int) -> VehicleStart:
         return self.starts[index] if index < len(self.starts) else VehicleStart()
@@ -166,6 +191,7 @@ class Scenario:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
         self.offsets_m()
+        self.optical_plans()
         if self.optical.enabled:
             pan_max_deg = self.autopilot_params.get("OPT_PAN_MAX_DEG", _default_param("OPT_PAN_MAX_DEG"))
             if pan_max_deg > self.pan.travel_deg:

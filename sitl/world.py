@@ -60,6 +60,7 @@ from sitl.dynamics.current import OceanCurrent
 from sitl.dynamics.thrusters import ThrusterBank, ThrusterParams, body_wrench
 from sitl.optical.network import OpticalNetwork, OpticalSnapshot
 from sitl.pacer import Pacer
+from sitl.progress import PROGRESS_PERIOD_S
 from sitl.run_log import TruthSnapshot
 from sitl.scenario import Scenario, parse_comms
 
@@ -201,7 +202,7 @@ class World:
 
     def run(self, duration_s: float) -> None:
         end_us = round(duration_s * US_PER_S)
-        progress_period_us = 10 * US_PER_S
+        progress_period_us = round(PROGRESS_PERIOD_S * US_PER_S)
         next_progress_us = progress_period_us
         while self.t_us < end_us and not self.stop_requested:
             self.step()

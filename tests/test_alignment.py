@@ -162,27 +162,80 @@ def test_amplitude_grows_after_two_slow_periods_up_to_the_max(f_hz: float) -> No
     assert head.amplitude_rad == GAINS.sweep_amax_rad
 
 
-def test_lock_holds_the_offset_of_the_command_the_power_was_measured_under() -> None:
+def test_lock_holds_the_middle_of_the_lit_arc() -> None:
+    """The sweep finds light, goes on while the light lasts, and locks on the middle of the
+    offsets (of the commands each power was measured under) that were lit."""
     head, t0 = start_sweep(0.5)
     dt = 0.1
     t = t0
     previous = 0.0
-    for _ in range(7):
+    for _ in range(3):
         t += dt
         previous = head.update(t, 0.3, BELOW_W) - 0.3
-    assert abs(previous) > 1e-3
+    lit = []
+    for _ in range(4):                         # four reports of light: the lit arc
+        lit.append(previous)
+        t += dt
+        previous = head.update(t, 0.3, ABOVE_W) - 0.3
+        assert head.state is AlignState.CENTRING and head.locks == 0
+    assert max(lit) - min(lit) > 1e-3          # the sweep went on across the arc
     t += dt
-    cmd = head.update(t, 0.3, ABOVE_W)
+    cmd = head.update(t, 0.3, BELOW_W)         # the light is gone: lock on the middle
+    middle = 0.5 * (min(lit) + max(lit))
     assert head.state is AlignState.LOCKED and head.locks == 1
     assert head.first_lock_s == pytest.approx(t)
-    assert head.offset_rad == pytest.approx(previous)
-    assert cmd == pytest.approx(0.3 + previous)
+    assert head.offset_rad == pytest.approx(middle)
+    assert cmd == pytest.approx(0.3 + middle)
     # Locked: tracks rough + the held offset, without sweeping.
     for k in range(50):
         t += dt
         rough = 0.3 + 0.02 * k
-        assert head.update(t, rough, ABOVE_W) == pytest.approx(rough + previous)
+        assert head.update(t, rough, ABOVE_W) == pytest.approx(rough + middle)
     assert head.state is AlignState.LOCKED
+
+
+def test_a_lost_lock_sweeps_again_around_the_offset_it_held() -> None:
+    f_hz = 0.5
+    head, t0 = start_sweep(f_hz)
+    t = t0 + 0.5                       # a quarter period: the sweep at +A0
+    head.update(t, 0.3, BELOW_W)
+    t += 0.05
+    head.update(t, 0.3, ABOVE_W)       # lit: centring
+    t += 0.05
+    head.update(t, 0.3, BELOW_W)       # dark again: locked on the lit offset
+    assert head.state is AlignState.LOCKED
+    held = head.offset_rad
+    assert held == pytest.approx(GAINS.sweep_a0_rad, rel=0.05)
+    t_dark = t + 0.05
+    t = t_dark
+    while head.state is AlignState.LOCKED:
+        head.update(t, 0.3, BELOW_W)
+        t += 0.05
+    assert t - 0.05 - t_dark == pytest.approx(GAINS.unlock_s, abs=0.06)
+    t_sweep = t - 0.05
+    for dt in np.linspace(0.05, 1.95, 20):     # the new sweep: a sine around the held offset
+        cmd = head.update(t_sweep + dt, 0.3, BELOW_W)
+        assert cmd == pytest.approx(0.3 + held + GAINS.sweep_a0_rad * math.sin(2 * math.pi * f_hz * dt))
+    head.reset()                               # a new partner: around the rough angle again
+    assert head.update(t_sweep + 3.0, 0.3, BELOW_W) == pytest.approx(0.3)
+
+
+def test_centring_ends_after_half_a_period_of_the_heads_sweep() -> None:
+    """Light over the whole sweep (the arc wider than the sweep): lock after half a period,
+    on the middle of the half-swing seen, not sweeping on for good."""
+    f_hz = 0.5
+    head, t0 = start_sweep(f_hz)
+    dt = 0.05
+    t = t0 + dt
+    head.update(t, 0.3, ABOVE_W)
+    assert head.state is AlignState.CENTRING
+    t_found = t
+    while head.state is AlignState.CENTRING:
+        t += dt
+        head.update(t, 0.3, ABOVE_W)
+    assert head.state is AlignState.LOCKED
+    assert t - t_found == pytest.approx(0.5 / f_hz, abs=dt + 1e-9)
+    assert abs(head.offset_rad) <= GAINS.sweep_a0_rad
 
 
 def test_sweeps_again_only_after_power_stays_below_for_the_timeout() -> None:

@@ -35,3 +35,41 @@ def test_each_vehicle_gets_its_plan_and_its_partners_missions(missions, tmp_path
     assert read_optical_plan(uploads[2][-1].local, 2) == [PlanEntry(1, 0, 1), PlanEntry(3, 2, 3), PlanEntry(1, 4, 5),
                                                          PlanEntry(3, 6, 6)]
     assert read_optical_plan(uploads[1][-1].local, 1) == [PlanEntry(2, 0, 1), PlanEntry(2, 4, 5)]
+
+
+def test_the_scenarios_plan_replaces_the_default_rule(missions, tmp_path):
+    plans = {1: [PlanEntry(2, 0, 3)], 2: [PlanEntry(1, 0, 3), PlanEntry(3, 4, 6)]}
+    uploads = optical_uploads(3, missions, tmp_path / "plans", plans)
+    assert read_optical_plan(uploads[2][-1].local, 2) == plans[2]
+    assert read_optical_plan(uploads[1][-1].local, 1) == plans[1]
+    # vehicle 3, left out: an empty plan (no partner, so no partner's path either)
+    assert [f.remote for f in uploads[3]] == [REMOTE_OPTICAL_PLAN]
+    assert read_optical_plan(uploads[3][-1].local, 3) == []
+
+
+def test_the_paper_scenario_serves_each_pair_on_the_lane_where_it_is_abreast():
+    from pathlib import Path
+
+    from sitl.scenario import load_scenario
+
+    paper = Path(__file__).resolve().parents[1] / "sitl" / "scenarios" / "paper.toml"
+    assert load_scenario(paper).optical_plans() == {
+        1: [PlanEntry(2, 0, 0)], 2: [PlanEntry(1, 0, 0), PlanEntry(3, 6, 6)], 3: [PlanEntry(2, 6, 6)]}
+
+
+@pytest.mark.parametrize("table, error", [
+    ({"4": "partner 1 legs 0-1"}, "not a vehicle id 1..3"),
+    ({"x": "partner 1 legs 0-1"}, "not a vehicle id"),
+    ({"1": "partner 1 legs 0-1"}, "vehicle 1"),            # itself
+    ({"1": "partner 9 legs 0-1"}, "partner 9 is not in a fleet of 3"),
+    ({"2": "partner 1 legs 3-1"}, "vehicle 2"),            # backwards
+    ({"2": 5}, "must be a string"),
+])
+def test_a_bad_optical_plan_in_the_scenario_is_refused_naming_it(table, error):
+    from dataclasses import replace
+
+    from sitl.scenario import load_scenario
+
+    with pytest.raises(ValueError, match=r"\[optical_plan\]") as info:
+        replace(load_scenario(None), optical_plan=table).validate()
+    assert error in str(info.value)

@@ -24,8 +24,9 @@ each head simply points at the other's position, so one function serves both end
 atan2 form is used (no case split, no arcsin near +-1 where it loses precision);
 tests/test_alignment.py holds it against the arcsin forms.
 
-Refinement (eq. 21): beam = rough + A sin(2 pi f (t - t0)), t0 the start of the sweep, so
-the command starts on the rough angle without a jump. The two ends of a pair sweep at
+Refinement (eq. 21): beam = rough + c + A sin(2 pi f (t - t0)), t0 the start of the sweep
+and c its centre (0, or the offset of the lock just lost), so the command starts on the
+sweep's centre without a jump. The two ends of a pair sweep at
 f_alpha = 2 f_sigma, so their pair of pointing errors traces a figure of eight
 (Lissajous) over the square of side 2A; the end with the lower system id takes f_alpha
 (:func:`sweep_frequency_hz`). A starts at A0 and is multiplied by the growth factor after
@@ -39,11 +40,21 @@ States of :class:`BeamAligner`:
   With refinement on, power at or above the threshold locks at once (offset 0), and power
   below it for ``unlock_s`` starts a sweep.
 - SWEEPING: beam = rough + the sweep. When the power reaches the threshold the sweep
-  locks. The power reported at an update was measured under the previous command, so
-  the offset held is the previous command's sweep value, not the current one.
+  goes on, CENTRING. The power reported at an update was measured under the previous
+  command, so what counts is the previous command's sweep value, not the current one.
+- CENTRING: beam = rough + the sweep, which goes on until the power falls below the
+  threshold again or half a period of this head's sweep has passed; then it locks on the
+  middle of the offsets whose power was above the threshold. Why not lock at the first
+  crossing, as eq. 21 could be read: the receiver's response is nearly flat inside its
+  field of view and zero outside, so the power first passes the threshold at the edge of
+  the field of view, and a lock there is lost to the first few tenths of a degree of drift of
+  the rough angle. The middle of the lit arc is the middle of the field of view.
 - LOCKED: beam = rough + the held offset (it tracks the rough angle as the vehicles move).
   Power below the threshold for ``unlock_s`` without a break starts a new sweep from A0
-  around the rough angle (eq. 21 sweeps around the rough angle, not the old offset).
+  around the rough angle plus the held offset. Why around the held offset: a lock is lost
+  when the rough angle's error drifts (the neighbour's estimate drifts between its
+  event-triggered broadcasts), so the beam is found again next to where it was; eq. 21's
+  sweep around the rough angle alone would have to grow back to the whole error first.
 
 A non-finite power (no report yet) counts as below the threshold. :meth:`BeamAligner.reset`
 returns to ROUGH, for when the partner changes or the link is not scheduled.
@@ -155,6 +166,7 @@ class AlignmentGains:
 class AlignState(enum.Enum):
     ROUGH = "rough"
     SWEEPING = "sweeping"
+    CENTRING = "centring"   # the sweep has found light and is measuring the lit arc
     LOCKED = "locked"
 
 
@@ -170,6 +182,10 @@ class BeamAligner:
         self._f_hz = float(sweep_f_hz)
         self._refine = bool(refine)
         self._growth_period_s = PERIODS_PER_GROWTH / gains.sweep_slow_hz
+        self._half_period_s = 0.5 / self._f_hz
+        self._centring_since_s = 0.0
+        self._lit_min_rad = self._lit_max_rad = 0.0
+        self._centre_rad = 0.0
         self._t_last_s: float | None = None
         self._locks = 0
         self._first_lock_s: float | None = None
@@ -229,24 +245,43 @@ class BeamAligner:
 
     # --- internals -----------------------------------------------------------------
 
-    def _enter(self, state: AlignState, t_s: float = 0.0) -> None:
+    def _enter(self, state: AlignState, t_s: float = 0.0, centre_rad: float = 0.0) -> None:
         self._state = state
         self._t0_s = t_s
         self._below_since_s: float | None = None
         self._amplitude_rad = 0.0
+        self._centre_rad = centre_rad
         if state is not AlignState.LOCKED:
-            self._offset_rad = 0.0
+            self._offset_rad = centre_rad
+
+    def _lock(self, t_s: float, offset_rad: float) -> None:
+        self._enter(AlignState.LOCKED, t_s)
+        self._offset_rad = offset_rad
+        self._locks += 1
+        if self._first_lock_s is None:
+            self._first_lock_s = t_s
 
     def _step(self, t_s: float, above: bool) -> None:
         state = self._state
-        if above and state is not AlignState.LOCKED:
-            # The measurement reflects the previous command: hold its offset.
-            held = self._offset_rad
-            self._enter(AlignState.LOCKED, t_s)
-            self._offset_rad = held
-            self._locks += 1
-            if self._first_lock_s is None:
-                self._first_lock_s = t_s
+        # The measurement reflects the previous command, so its offset is the one judged.
+        measured_rad = self._offset_rad
+        if state is AlignState.CENTRING:
+            if above:
+                self._lit_min_rad = min(self._lit_min_rad, measured_rad)
+                self._lit_max_rad = max(self._lit_max_rad, measured_rad)
+            if not above or t_s - self._centring_since_s >= self._half_period_s:
+                self._lock(t_s, 0.5 * (self._lit_min_rad + self._lit_max_rad))
+                return
+            self._sweep(t_s)
+            return
+        if above and state is AlignState.SWEEPING:
+            self._state = AlignState.CENTRING   # the sweep's time base and amplitude go on
+            self._centring_since_s = t_s
+            self._lit_min_rad = self._lit_max_rad = measured_rad
+            self._sweep(t_s)
+            return
+        if above and state is AlignState.ROUGH:
+            self._lock(t_s, 0.0)   # light on the rough angle itself: nothing to search for
             return
         if state is AlignState.SWEEPING:
             self._sweep(t_s)
@@ -257,7 +292,8 @@ class BeamAligner:
         if self._below_since_s is None:
             self._below_since_s = t_s
         if t_s - self._below_since_s >= self._g.unlock_s:
-            self._enter(AlignState.SWEEPING, t_s)
+            centre_rad = self._offset_rad if state is AlignState.LOCKED else 0.0
+            self._enter(AlignState.SWEEPING, t_s, centre_rad)
             self._sweep(t_s)
 
     def _sweep(self, t_s: float) -> None:
@@ -267,7 +303,7 @@ class BeamAligner:
         # Capped before the power so a long sweep cannot overflow the float.
         growths = min(growths, self._growths_to_max())
         self._amplitude_rad = min(g.sweep_a0_rad * g.sweep_growth ** growths, g.sweep_amax_rad)
-        self._offset_rad = self._amplitude_rad * math.sin(_TWO_PI * self._f_hz * elapsed_s)
+        self._offset_rad = self._centre_rad + self._amplitude_rad * math.sin(_TWO_PI * self._f_hz * elapsed_s)
 
     def _growths_to_max(self) -> int:
         g = self._g

@@ -72,6 +72,8 @@ PATHS_DIR = "paths"
 PARKED_RAD = 0.0
 
 _STATES = {law.AlignState.ROUGH: MEDUSA_ALIGN_STATE_ROUGH, law.AlignState.SWEEPING: MEDUSA_ALIGN_STATE_SWEEPING,
+           # Centring is the end of a sweep: the ground sees it as sweeping.
+           law.AlignState.CENTRING: MEDUSA_ALIGN_STATE_SWEEPING,
            law.AlignState.LOCKED: MEDUSA_ALIGN_STATE_LOCKED}
 
 

@@ -160,6 +160,16 @@ class OpticalNetwork:
                 rx_i_from_j=self._recent(i, j, t_us), rx_j_from_i=self._recent(j, i, t_us)))
         return OpticalSnapshot(t_us, tuple(pairs))
 
+    def links_up(self, t_us: int) -> int:
+        """Pairs whose link is up at ``t_us``: each end decoded a frame from the other within
+        the link-up window (the ``link_up`` of optical.csv)."""
+        return sum(1 for i, j in combinations(range(self.n), 2)
+                   if self._recent(i, j, t_us) and self._recent(j, i, t_us))
+
+    @property
+    def pair_count(self) -> int:
+        return self.n * (self.n - 1) // 2
+
     def _recent(self, receiver: int, sender: int, t_us: int) -> bool:
         last_us = self._last_rx_us[receiver][sender]
         return last_us is not None and t_us - last_us < self._window_us

@@ -1,10 +1,10 @@
 """Beam alignment in the multi-process fleet: the paper scenario, shortened, rough against refined.
 
-Both runs have the same seed; the optical plans and the partners' paths are placed in each
-vehicle's file root before the world starts (tests.optical_uploads). What the heads did is
-read back from the run folder: report.json's optical metrics, optical.csv (each autopilot's
-partner and alignment state beside the truth) and the CAN logs (the pan commands and the
-servo's answers, decoded as DroneCAN).
+Both runs have the same seed and the plain launcher: its ground station uploads each
+vehicle's optical plan and its partners' paths over MAVLink FTP before the cooperative
+start, as for any run. What the heads did is read back from the run folder: report.json's
+optical metrics, optical.csv (each autopilot's partner and alignment state beside the
+truth) and the CAN logs (the pan commands and the servo's answers, decoded as DroneCAN).
 """
 
 from __future__ import annotations
@@ -18,13 +18,14 @@ import pytest
 
 from messages import dronecan as codec
 from messages.medusa_dialect import MEDUSA_ALIGN_STATE_IDLE, MEDUSA_ALIGN_STATE_LOCKED
+from sitl.fleet import run_fleet
 from sitl.scenario import load_scenario
-from tests.optical_uploads import run_fleet
 
 from .fleet_helpers import read_csv, scenario
 
 PAPER = Path(__file__).resolve().parents[2] / "sitl" / "scenarios" / "paper.toml"
-#: two 120 m lanes: pair 1-2 on the first, pair 2-3 on the second
+#: two 120 m lanes: pair 1-2 on the first, pair 2-3 on the second (the default lane rule,
+#: which for two lanes is the paper scenario's own rule: each pair where it is abreast)
 LANES = 2
 LANE_M = 120.0
 DURATION_S = 700.0
@@ -35,7 +36,7 @@ def paper_scenario(align: str):
     ports = scenario()   # ports of this test's own
     sc = load_scenario(PAPER)
     sc = replace(sc, align=align, can_port_base=ports.can_port_base, mavlink_port_base=ports.mavlink_port_base,
-                 gcs_port=0, duration_s=DURATION_S,
+                 gcs_port=0, duration_s=DURATION_S, optical_plan={},
                  lawnmower=replace(sc.lawnmower, legs=LANES, leg_length_m=LANE_M))
     return sc.validate()
 
@@ -64,6 +65,28 @@ def test_refined_locks_and_points_better_than_rough_on_the_same_seed(runs):
         assert refined[key]["locks"] >= 1 and refined[key]["first_lock_s"] is not None
         assert rough[key]["locks"] == 0
         assert refined[key]["misalignment_rms_deg"] < rough[key]["misalignment_rms_deg"]
+
+
+def test_refined_halves_the_misalignment_and_keeps_every_pair_up(runs):
+    """Issue 8's acceptance, on the shortened paper scenario (the full one: README)."""
+    refined = runs["refined"][0]["optical"]["pairs"]
+    rough = runs["rough"][0]["optical"]["pairs"]
+    for key in ("1-2", "2-3"):
+        assert refined[key]["misalignment_rms_deg"] <= 0.5 * rough[key]["misalignment_rms_deg"], key
+        assert refined[key]["uptime_percent"] >= 95.0, key
+
+
+def test_bulk_transfers_complete_with_nothing_corrupted_or_lost(runs):
+    bulk = runs["refined"][0]["optical"]["bulk"]
+    assert bulk["files_completed"] > 0 and bulk["bytes_delivered"] > 0
+    assert bulk["bytes_corrupted"] == 0 and bulk["bytes_lost"] == 0
+    _, folder = runs["refined"]
+    received = sorted((folder / "vehicle_2_fs" / "received").rglob("*.bin"))   # not the .part in flight
+    assert received, "vehicle 2 pulled its partners' survey files"
+    for file in received:    # byte for byte the sender's file
+        sender = int(file.parent.name.removeprefix("from_"))
+        original = folder / f"vehicle_{sender}_fs" / "survey" / file.name
+        assert file.read_bytes() == original.read_bytes()
 
 
 def test_the_middle_vehicle_serves_vehicle_1_then_vehicle_3(runs):
