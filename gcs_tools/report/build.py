@@ -44,8 +44,8 @@ def _fig5_caption(t: tl.PowerCurveTable, run: RunFolder) -> str:
     return (f"Fig. 5: received optical power against beam misalignment at {ranges}, from the channel model "
             f"sitl.optical.link_budget (Lambertian LED, Beer-Lambert water, PIN receiver) with the DEFAULT "
             f"[optical] parameters (LED {t.led_power_W:.2f} W, calibrated for BER 1e-6 at 2 m): the scenario "
-            f"is not copied into the run folder; {match}. Solid: the transmitter off boresight by the angle, "
-            f"receiver on boresight; dashed: both heads off by it (the receiver's field of view cuts the "
+            f"is not copied into the run folder; {match}. Thin: the transmitter off boresight by the angle, "
+            f"receiver on boresight; wide and pale: both heads off by it (the receiver's field of view cuts the "
             f"curve). Dotted: the receiver sensitivity {t.sensitivity_dbm:.1f} dBm. Width above sensitivity: "
             f"{spans} (transmitter only); {spans_both} (both heads).")
 
@@ -80,7 +80,8 @@ def _fig8_caption(letter: str, pair: str, t: tm.BeamTable | None) -> str:
         return f"Fig. 8{letter}: pair {pair} was never scheduled and within optical range in this run."
     return (f"Fig. 8{letter}: zoomed-in portion of paths {t.vehicles[0]} and {t.vehicles[1]} while pair {pair} "
             f"aligns, t = {t.t0_s:.0f} to {t.t1_s:.0f} s (from {tm.FIG8_LEAD_S:g} s before the pair first "
-            f"came in range), poses and beam axes every {tm.FIG8_STEP_S:g} s; green where the link is up. "
+            f"came in range), poses and beam axes every {tm.FIG8_STEP_S:g} s; green where the link is up (a lane running "
+            "north-south is drawn turned a quarter clockwise, north to the right). "
             "The pan angle is not logged: each beam axis is drawn at the true bearing to the partner plus "
             "the head's true misalignment from optical.csv (misalignment = axis - bearing, "
             "sitl.optical.medium.pointing_errors_rad).")

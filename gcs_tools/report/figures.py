@@ -34,6 +34,10 @@ SQUARE_IN = (6.0, 5.0)
 BEAM_ARROW_M = 0.6
 #: Fig. 6: layout of the graph nodes when the start positions are too close to tell apart, m.
 GRAPH_MIN_SPREAD_M = 0.5
+#: Fig. 5: how far below the sensitivity the power axis goes, dB.
+FIG5_SPAN_BELOW_SENSITIVITY_DB = 30.0
+#: Bulk progress is drawn in MB.
+BYTES_PER_MB = 1e6
 NO_BASELINE = "no baseline run"
 NO_DATA = "no data in this run"
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -60,13 +64,15 @@ def _empty(ax, text: str) -> None:
 def fig5_power(table: PowerCurveTable, path: Path) -> Path:
     fig = Figure(figsize=WIDE_IN)
     ax = fig.add_subplot()
-    floor_dbm = table.sensitivity_dbm - 30.0   # cut the -inf (no light) parts of the curves
+    floor_dbm = table.sensitivity_dbm - FIG5_SPAN_BELOW_SENSITIVITY_DB
     for k, d in enumerate(table.ranges_m):
         color = _COLORS[k % len(_COLORS)]
-        for curve, style, what in ((table.tx_only_dbm[k], "-", "transmitter off"),
-                                   (table.both_heads_dbm[k], "--", "both heads off")):
+        # Both heads: wide and pale underneath, since inside the receiver's FOV it nearly
+        # coincides with the transmitter-only curve (cos(psi) is flat there).
+        for curve, style, lw, alpha, what in ((table.both_heads_dbm[k], "-", 5.0, 0.35, "both heads off"),
+                                              (table.tx_only_dbm[k], "-", 1.2, 1.0, "transmitter off")):
             y = np.where(np.isfinite(curve), curve, np.nan)
-            ax.plot(table.misalign_deg, y, style, color=color, label=f"{d:g} m, {what}")
+            ax.plot(table.misalign_deg, y, style, lw=lw, alpha=alpha, color=color, label=f"{d:g} m, {what}")
     ax.axhline(table.sensitivity_dbm, color="k", lw=1, ls=":",
                label=f"receiver sensitivity {table.sensitivity_dbm:.1f} dBm")
     ax.set_ylim(bottom=floor_dbm)
@@ -192,26 +198,38 @@ def fig7b_gamma(main: GammaTable, twin: GammaTable | None, path: Path) -> Path:
 # ------------------------------------------------------------------------------ Fig. 8
 
 def fig8_beams(table: BeamTable | None, path: Path) -> Path:
+    """North-east, or turned a quarter clockwise (north to the right, east down) when the
+    window runs north-south, so that a lane fills the width; never mirrored."""
     fig = Figure(figsize=WIDE_IN)
     ax = fig.add_subplot()
     if table is None:
         _empty(ax, "pair never in optical range in this run")
         return _save(fig, path)
+    north = np.concatenate(table.track_north_m)
+    east = np.concatenate(table.track_east_m)
+    turned = bool(len(north)) and np.ptp(north) > np.ptp(east)
+
+    def xy(n, e):
+        return (n, e) if turned else (e, n)
+
     for k, vid in enumerate(table.vehicles):
-        ax.plot(table.track_east_m[k], table.track_north_m[k], color=_color(vid), lw=1, label=f"vehicle {vid}")
+        ax.plot(*xy(table.track_north_m[k], table.track_east_m[k]), color=_color(vid), lw=1, label=f"vehicle {vid}")
     for snap in table.snapshots:
         for k, vid in enumerate(table.vehicles):
-            e, n, a = snap.east_m[k], snap.north_m[k], snap.axis_rad[k]
-            ax.plot(e, n, "o", ms=4, color=_color(vid))
-            ax.annotate("", xy=(e + BEAM_ARROW_M * math.sin(a), n + BEAM_ARROW_M * math.cos(a)), xytext=(e, n),
+            n, e, a = snap.north_m[k], snap.east_m[k], snap.axis_rad[k]
+            tip = xy(n + BEAM_ARROW_M * math.cos(a), e + BEAM_ARROW_M * math.sin(a))
+            ax.plot(*xy(n, e), "o", ms=4, color=_color(vid))
+            ax.annotate("", xy=tip, xytext=xy(n, e),
                         arrowprops={"arrowstyle": "->", "color": "tab:green" if snap.link_up else "0.4", "lw": 1})
-        ax.plot(snap.east_m, snap.north_m, ":", color="0.7", lw=0.8)
+        ax.plot(*xy(np.array(snap.north_m), np.array(snap.east_m)), ":", color="0.7", lw=0.8)
     ax.plot([], [], color="tab:green", label="beam axis, link up")
     ax.plot([], [], color="0.4", label="beam axis, link down")
     ax.set_title(f"pair {table.pair}, t = {table.t0_s:.0f} to {table.t1_s:.0f} s", fontsize=9)
-    ax.set_xlabel("east (m)")
-    ax.set_ylabel("north (m)")
+    ax.set_xlabel("north (m)" if turned else "east (m)")
+    ax.set_ylabel("east (m), increasing downwards" if turned else "north (m)")
     ax.set_aspect("equal", adjustable="datalim")
+    if turned:
+        ax.invert_yaxis()
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     return _save(fig, path)
@@ -267,7 +285,7 @@ def acoustic_use(main: ChannelUseTable, twin: ChannelUseTable | None, path: Path
         top.set_title(f"{title} ({table.comms}): transmissions per {width[0]:.0f} s", fontsize=9)
         top.set_ylabel("frames sent")
         top.legend(fontsize=7)
-        bottom.step(table.bin_edges_s[:-1], table.airtime_percent, where="post", color="k", label="airtime %")
+        bottom.stairs(table.airtime_percent, table.bin_edges_s, color="k", label="airtime %")
         twin_ax = bottom.twinx()
         twin_ax.bar(left, table.lost_receptions, width, align="edge", color="tab:red", alpha=0.4,
                     label="receptions missed")
@@ -307,7 +325,7 @@ def bulk_progress(table, path: Path) -> Path:
     if not len(table.t_s) and not len(table.resume_t_s):
         _empty(ax, NO_DATA)
         return _save(fig, path)
-    mb = 1e-6
+    mb = 1.0 / BYTES_PER_MB
     ax.step(table.t_s, table.bytes_cumulative * mb, where="post", color="k", label="all pulls")
     for vid, (t, cum) in sorted(table.per_vehicle.items()):
         ax.step(t, cum * mb, where="post", color=_color(vid), lw=0.8, label=f"pulled by vehicle {vid}")
