@@ -80,7 +80,7 @@ def _fig8_caption(letter: str, pair: str, t: tm.BeamTable | None) -> str:
         return f"Fig. 8{letter}: pair {pair} was never scheduled and within optical range in this run."
     return (f"Fig. 8{letter}: zoomed-in portion of paths {t.vehicles[0]} and {t.vehicles[1]} while pair {pair} "
             f"aligns, t = {t.t0_s:.0f} to {t.t1_s:.0f} s (from {tm.FIG8_LEAD_S:g} s before the pair first "
-            f"came in range), poses and beam axes every {tm.FIG8_STEP_S:g} s; green where the link is up "
+            f"came in range), poses and beam axes every {tm.FIG8_STEP_S:g} s; purple where the link is up "
             "(a lane running north-south is drawn turned a quarter clockwise, north to the right). "
             "The pan angle is not logged: each beam axis is drawn at the true bearing to the partner plus "
             "the head's true misalignment from optical.csv (misalignment = axis - bearing, "

@@ -38,6 +38,9 @@ GRAPH_MIN_SPREAD_M = 0.5
 FIG5_SPAN_BELOW_SENSITIVITY_DB = 30.0
 #: Bulk progress is drawn in MB.
 BYTES_PER_MB = 1e6
+#: Fig. 8: beam-axis colours, apart from the vehicles' own.
+LINK_UP_COLOR = "tab:purple"
+LINK_DOWN_COLOR = "0.55"
 NO_BASELINE = "no baseline run"
 NO_DATA = "no data in this run"
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -219,11 +222,11 @@ def fig8_beams(table: BeamTable | None, path: Path) -> Path:
             n, e, a = snap.north_m[k], snap.east_m[k], snap.axis_rad[k]
             tip = xy(n + BEAM_ARROW_M * math.cos(a), e + BEAM_ARROW_M * math.sin(a))
             ax.plot(*xy(n, e), "o", ms=4, color=_color(vid))
-            ax.annotate("", xy=tip, xytext=xy(n, e),
-                        arrowprops={"arrowstyle": "->", "color": "tab:green" if snap.link_up else "0.4", "lw": 1})
+            color = LINK_UP_COLOR if snap.link_up else LINK_DOWN_COLOR
+            ax.annotate("", xy=tip, xytext=xy(n, e), arrowprops={"arrowstyle": "->", "color": color, "lw": 1})
         ax.plot(*xy(np.array(snap.north_m), np.array(snap.east_m)), ":", color="0.7", lw=0.8)
-    ax.plot([], [], color="tab:green", label="beam axis, link up")
-    ax.plot([], [], color="0.4", label="beam axis, link down")
+    ax.plot([], [], color=LINK_UP_COLOR, label="beam axis, link up")
+    ax.plot([], [], color=LINK_DOWN_COLOR, label="beam axis, link down")
     ax.set_title(f"pair {table.pair}, t = {table.t0_s:.0f} to {table.t1_s:.0f} s", fontsize=9)
     ax.set_xlabel("north (m)" if turned else "east (m)")
     ax.set_ylabel("east (m), increasing downwards" if turned else "north (m)")
