@@ -49,6 +49,32 @@ def test_pointing_errors_and_power_matrix_match_the_link_budget() -> None:
     assert np.all(np.diag(power) == 0.0)
 
 
+def test_the_pairwise_arrays_equal_the_scalar_link_equation_everywhere() -> None:
+    """The medium's array form against link_budget's scalar reference: random geometries of
+    six heads, some near, some beyond range, in and out of each other's fields of view."""
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        positions = rng.uniform(-2.0, 2.0, size=(6, 2))
+        axes = rng.uniform(-math.pi, math.pi, size=6)
+        axes[1] = math.atan2(*(positions[0] - positions[1])[::-1])   # one pair aimed on purpose
+        axes[0] = axes[1] + math.pi
+        err = pointing_errors_rad(positions, axes)
+        power = power_matrix_W(positions, axes, LINK)
+        for i in range(6):
+            for j in range(6):
+                if i == j:
+                    assert err[i, j] == 0.0 and power[i, j] == 0.0
+                    continue
+                bearing = math.atan2(*(positions[j] - positions[i])[::-1])
+                expected = math.remainder(axes[i] - bearing, 2 * math.pi)
+                assert -math.pi < err[i, j] <= math.pi
+                assert math.remainder(err[i, j] - expected, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+                reference = lb.received_power_W(float(np.hypot(*(positions[i] - positions[j]))),
+                                                float(err[j, i]), float(err[i, j]), LINK)
+                assert power[i, j] == pytest.approx(reference, rel=1e-12, abs=0.0)
+        assert power[0, 1] > 0.0 and power[1, 0] > 0.0 or np.hypot(*(positions[0] - positions[1])) > 2.5
+
+
 def test_frames_are_delivered_at_their_end_time_when_aligned() -> None:
     medium = make()
     positions, axes = facing(1.0)

@@ -133,32 +133,56 @@ def wrap_pi(angle_rad: float) -> float:
 
 def pointing_errors_rad(positions_ne_m: np.ndarray, beam_axes_rad: np.ndarray) -> np.ndarray:
     """(n, n) array: [i, j] is head i's beam axis minus the bearing from i to j, in
-    (-pi, pi]; the diagonal is 0. This is the truth the run logs call delta phi."""
+    (-pi, pi]; the diagonal is 0. This is the truth the run logs call delta phi.
+
+    Array arithmetic over all pairs at once: the medium calls this every physics step, and
+    a Python loop over n^2 pairs was a fifth of the world's time for three vehicles."""
     pos = np.asarray(positions_ne_m, dtype=float)
     axes = np.asarray(beam_axes_rad, dtype=float)
-    n = len(axes)
-    out = np.zeros((n, n))
-    for i in range(n):
-        for j in range(n):
-            if i != j:
-                bearing = math.atan2(pos[j, 1] - pos[i, 1], pos[j, 0] - pos[i, 0])
-                out[i, j] = wrap_pi(float(axes[i]) - bearing)
-    return out
+    north, east = pos[:, 0], pos[:, 1]
+    bearing = np.arctan2(east[np.newaxis, :] - east[:, np.newaxis], north[np.newaxis, :] - north[:, np.newaxis])
+    err = np.pi - np.remainder(np.pi - (axes[:, np.newaxis] - bearing), _TWO_PI)   # (-pi, pi]
+    err[np.diag_indices(len(axes))] = 0.0
+    return err
+
+
+class PowerModel:
+    """The link equation of ``sitl.optical.link_budget.received_power_W`` over every pair at
+    once, its constants worked out once (the scalar function stays the reference, and
+    tests/test_optical_medium.py holds the two equal)."""
+
+    def __init__(self, link: OpticalLinkParams, n_nodes: int | None = None) -> None:
+        self._diagonal = np.diag_indices(n_nodes) if n_nodes is not None else None
+        self.m = link.lambertian_order
+        self.led_power_W = float(link.led_power_W)
+        self.scale_m2 = (link.tx_optics_efficiency * link.rx_optics_efficiency * (self.m + 1.0)
+                         / (2.0 * math.pi) * link.rx_aperture_m2)
+        self.extinction_1_m = link.extinction_1_m
+        self.max_range_m = link.max_range_m
+        self.fov_rad = link.rx_fov_half_angle_rad
+
+    def matrix_W(self, positions_ne_m: np.ndarray, errors_rad: np.ndarray) -> np.ndarray:
+        """(n, n): [r, s] the power at head r's detector from head s's LED, W, given the
+        pointing errors of :func:`pointing_errors_rad` (a few small array operations: at
+        three heads numpy's per-call cost is what counts, so no masks beyond need)."""
+        pos = np.asarray(positions_ne_m, dtype=float)
+        north, east = pos[:, 0], pos[:, 1]
+        range_m = np.hypot(north[np.newaxis, :] - north[:, np.newaxis], east[np.newaxis, :] - east[:, np.newaxis])
+        psi = np.abs(errors_rad)            # [r, s]: receiver r's error toward s
+        phi = psi.T                         # [r, s]: sender s's error toward r
+        lit = (range_m <= self.max_range_m) & (psi <= self.fov_rad) & (phi < 0.5 * math.pi)
+        lit[self._diagonal if self._diagonal is not None else np.diag_indices(len(pos))] = False
+        d_m = np.maximum(range_m, lb.FAR_FIELD_MIN_RANGE_M)
+        cos_phi = np.maximum(np.cos(phi), 0.0)   # behind the LED: 0 (and masked) rather than NaN
+        gain = cos_phi ** self.m * np.cos(psi) * np.exp(-self.extinction_1_m * d_m) / (d_m * d_m)
+        return (self.led_power_W * self.scale_m2) * gain * lit
 
 
 def power_matrix_W(positions_ne_m: np.ndarray, beam_axes_rad: np.ndarray,
                    link: OpticalLinkParams) -> np.ndarray:
     """(n, n) array: [r, s] is the optical power at head r's detector from head s, W."""
     pos = np.asarray(positions_ne_m, dtype=float)
-    err = pointing_errors_rad(pos, beam_axes_rad)
-    n = len(err)
-    out = np.zeros((n, n))
-    for r in range(n):
-        for s in range(n):
-            if r != s:
-                range_m = math.hypot(*(pos[r] - pos[s]))
-                out[r, s] = lb.received_power_W(range_m, float(err[s, r]), float(err[r, s]), link)
-    return out
+    return PowerModel(link).matrix_W(pos, pointing_errors_rad(pos, beam_axes_rad))
 
 
 def _check_time(t_us: object) -> int:
@@ -186,6 +210,7 @@ class OpticalMedium:
         self._backlog: list[deque[int]] = [deque() for _ in range(n_nodes)]  # end times
         self._pending: list[_Frame] = []
         self._power_W = np.zeros((n_nodes, n_nodes))
+        self._power_model = PowerModel(params.link, n_nodes)
         self._errors_rad = np.zeros((n_nodes, n_nodes))
         self._counters = [dict.fromkeys(NodeStats.__dataclass_fields__, 0)
                           for _ in range(n_nodes)]
@@ -297,7 +322,7 @@ class OpticalMedium:
         axes = self._check_axes(beam_axes_rad)
         self._now_us = t_us
         self._errors_rad = pointing_errors_rad(pos, axes)
-        self._power_W = power_matrix_W(pos, axes, self._params.link)
+        self._power_W = self._power_model.matrix_W(pos, self._errors_rad)
         finished = [f for f in self._pending if f.end_us <= t_us]
         if not finished:
             return []
