@@ -230,7 +230,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             args.out, offsets, legs=args.legs, leg_length_m=args.leg_length,
             lane_spacing_m=args.lane_spacing, turn_radius_m=args.turn_radius,
             speed_m_s=args.speed, heading_rad=math.radians(args.heading_deg),
-            first_turn=args.first_turn, origin=args.origin)
+            first_turn=args.first_turn, origin=args.origin, offsets_key="--offsets")
     except ValueError as exc:
         raise UsageError(f"cannot plan: {exc}") from None
     except OSError as exc:

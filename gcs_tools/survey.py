@@ -26,6 +26,10 @@ Mission items.  Item 0 is home (the first waypoint, current=1, at the origin's a
 MAV_CMD_NAV_WAYPOINT per waypoint whose pass radius (param3) is the turn radius there: what
 autopilot.mission.waypoints reads back into the same waypoints, radii and speed.
 
+Safe formations.  Parallel offset paths stay ``|offset_i - offset_j|`` apart everywhere, so
+write_formation_missions refuses two offsets closer than the hull beam plus its margin
+(messages.hull.HullParams), which keeps the planned lanes clear of each other's hulls.
+
 Parameters: only the function arguments.  Pure apart from the files write_formation_missions
 writes.
 """
@@ -38,6 +42,7 @@ from collections.abc import Sequence
 
 from messages.dialect import load
 from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
+from messages.hull import DEFAULT_HULL, HullParams, check_lateral_offsets
 from messages.wpl import SPEED_NO_CHANGE, MissionItem, write_wpl
 
 mav = load()
@@ -141,14 +146,18 @@ def write_formation_missions(out_dir: str | pathlib.Path, offsets_m: Sequence[fl
                              turn_radius_m: float, speed_m_s: float,
                              start_ne_m: tuple[float, float] = (0.0, 0.0),
                              heading_rad: float = 0.0, first_turn: str = "right",
-                             origin: GeodeticOrigin = DEFAULT_ORIGIN) -> list[pathlib.Path]:
+                             origin: GeodeticOrigin = DEFAULT_ORIGIN, hull: HullParams = DEFAULT_HULL,
+                             offsets_key: str = "offsets_m") -> list[pathlib.Path]:
     """Write ``vehicle_<i>.waypoints`` (i from 1, in the order of offsets_m) into out_dir.
 
     Every vehicle flies the same lawnmower at its own lateral offset, at speed_m_s.  All
-    plans are validated before any file is written.  Returns the file paths.
+    plans are validated before any file is written, among them that no two offsets are
+    closer than the hull's beam plus its margin (messages.hull; the message names
+    ``offsets_key``, the caller's name for the offsets).  Returns the file paths.
     """
     if not offsets_m:
-        raise ValueError("offsets_m is empty: no vehicles to plan for")
+        raise ValueError(f"{offsets_key} is empty: no vehicles to plan for")
+    check_lateral_offsets(offsets_m, hull, offsets_key)
     missions = []
     for offset in offsets_m:
         wps, radii = plan_lawnmower(legs, leg_length_m, lane_spacing_m, turn_radius_m,

@@ -10,6 +10,8 @@ writes the run folder DIR:
 
     report.json                 seed, times, real-time factor, per-vehicle metrics
                                 (built by sitl.fleet_report)
+    contacts.csv                hull contact events (sitl.separation); header only if none
+    fleet.csv                   the coordination error at every log row
     vehicle_<i>.csv             truth and the autopilot's belief, side by side
     vehicle_<i>_can.log         the vehicle's CAN bus, candump log format
     optical.csv                 per optical pair and log instant (with the optical link on)
@@ -26,6 +28,10 @@ writes the run folder DIR:
 Ports (all on 127.0.0.1): vehicle i's CAN bus is UDP `can_port_base + i` (sniff it with
 `python -m gcs_tools.candump <port>`); its MAVLink is UDP `mavlink_port_base + i` (its files:
 `python -m gcs_tools.mission ftp-ls / --vehicle i`); the lockstep server takes a free TCP port.
+
+Exit status: 0 after a run, 2 for a scenario refused before anything starts (a bad key, a
+formation or start poses closer than the hull beam plus margin), 1 when the run failed or,
+with stop_on_contact = true, ended at a hull contact (the run folder is written all the same).
 """
 
 from __future__ import annotations
@@ -88,6 +94,8 @@ def plan_missions(scenario: Scenario, out_dir: FsPath) -> list[ReferencePath]:
         first_turn=lm.first_turn,
         speed_m_s=lm.speed_m_s,
         origin=origin,
+        hull=scenario.hull,
+        offsets_key="formation_offsets_m" if scenario.formation_offsets_m else "formation_spacing_m",
     )
     paths = []
     for f in files:
@@ -294,7 +302,8 @@ class Fleet:
             progress_min_pct=min(shares) if shares else None, progress_max_pct=max(shares) if shares else None,
             vehicles_down=down, coordination_error_m=errors[-1] if errors else None, broadcasts=broadcasts,
             optical_up=optical.links_up(world.t_us) if optical is not None else None,
-            optical_pairs=optical.pair_count if optical is not None else 0))
+            optical_pairs=optical.pair_count if optical is not None else 0,
+            contacts=len(world.separation.events)))
 
     def _measure_processes(self) -> None:
         live = [p.pid for p in self.processes.values() if p.poll() is None]
@@ -388,6 +397,13 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(summary_table(report))
     print(out_dir.resolve())
+    first = report["fleet"]["first_contact"]
+    if scenario.stop_on_contact and first is not None:
+        print(f"fleet: stopped at the first hull contact (stop_on_contact = true): vehicles "
+              f"{first['pair'].replace('-', ' and ')} at t={first['t_s']:.2f} s, closing at "
+              f"{first['closing_speed_m_s']:.2f} m/s; the run folder has what happened until then",
+              file=sys.stderr)
+        return 1
     return 0
 
 

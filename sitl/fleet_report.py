@@ -10,8 +10,10 @@ Parameters: none of its own; the scenario's seed, speed-up and comms are copied 
 
 report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
 peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, fleet
-(coordination summary) and vehicles (by id: cross-track RMS, max and samples, mission
-completion and progress, path length, liveness, ESC timeouts, CAN counters, acoustic);
+(coordination summary; separation: min_separation_m with min_separation_t_s and
+min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_m_s}, from
+sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
+and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic);
 with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk).
 """
 
@@ -99,6 +101,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
             "esc_timeouts": sum(e.timeouts for e in w.vbus[i].escs),
             "can_frames": run_log.can_frames[i],
             "can_rejected": dict(w.vbus[i].decoder.rejected),
+            "contacts": w.separation.contacts_per_vehicle[i],
             **acoustic.vehicle_metrics(i, w.t_s),
         }
     return {
@@ -111,7 +114,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "peak_rss_mb": processes.peak_rss_mb,
         "cpu_time_s": processes.cpu_time_s,
         "comms": scenario.comms,
-        "fleet": run_log.coordination.summary(),
+        "fleet": {**run_log.coordination.summary(), **w.separation.summary()},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
     }
@@ -122,6 +125,19 @@ def write_report(report: dict[str, Any], out_dir: FsPath) -> FsPath:
     path = FsPath(out_dir) / REPORT_FILE
     path.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
     return path
+
+
+def separation_line(fleet: dict[str, Any]) -> str:
+    """The summary's line on hull contacts and the closest approach."""
+    contacts = fleet.get("contacts") or 0
+    first = fleet.get("first_contact")
+    if contacts and first is not None:
+        return (f"CONTACTS: {contacts} hull contact{'s' if contacts != 1 else ''} "
+                f"(first {first['pair']} at t={first['t_s']:.1f} s, closing at {first['closing_speed_m_s']:.2f} m/s)")
+    if fleet.get("min_separation_m") is None:
+        return "no hull contacts (a single vehicle)"
+    return (f"no hull contacts, min separation {fleet['min_separation_m']:.2f} m "
+            f"({fleet['min_separation_pair']} at t={fleet['min_separation_t_s']:.1f} s)")
 
 
 def summary_table(report: dict[str, Any]) -> str:
@@ -139,6 +155,7 @@ def summary_table(report: dict[str, Any]) -> str:
                     f"error RMS {fleet['coordination_error_rms_m']:.3f} m, "
                     f"max {fleet['coordination_error_max_m']:.3f} m; "
                     f"{broadcasts} acoustic broadcasts")
+    rows.append(separation_line(fleet))
     rtf = report["real_time_factor"]
     rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "
                 f"{rtf:.1f}x real time" if rtf else "")

@@ -5,7 +5,8 @@ Reads: a :class:`ProgressSample` from the launcher at every progress step of the
 
 - On a terminal: one tqdm bar over the simulated duration, its postfix the real-time factor,
   mission progress (min and max over the fleet: one pair of numbers however many vehicles),
-  the coordination error, the acoustic broadcasts so far and the optical links up. tqdm
+  the coordination error, the acoustic broadcasts so far and the optical links up, led by
+  "CONTACTS n" once there has been a hull contact. tqdm
   redraws in place at most every REFRESH_S of wall time, so a fast run costs nothing.
 - Not a terminal (CI, a pipe, a file): the same fields as a plain line every
   PLAIN_LINES_PER_RUN-th of the simulated duration, so a log gets about that many lines
@@ -47,6 +48,7 @@ class ProgressSample:
     broadcasts: int                    # acoustic broadcasts so far, whole fleet
     optical_up: int | None = None      # optical pairs with the link up now (None: no optical link)
     optical_pairs: int = 0             # optical pairs there are
+    contacts: int = 0                  # hull contact events so far, whole fleet
 
     @property
     def real_time_factor(self) -> float | None:
@@ -55,6 +57,8 @@ class ProgressSample:
     def fields(self) -> str:
         """The sample as ``key value`` words, the same on the bar and on plain lines."""
         words = []
+        if self.contacts:
+            words.append(f"CONTACTS {self.contacts}")
         rtf = self.real_time_factor
         words.append(f"{rtf:.1f}x" if rtf is not None else "-x")
         if self.progress_min_pct is None or self.progress_max_pct is None:

@@ -7,6 +7,9 @@ Writes, for vehicle i:
 - `vehicle_<i>_can.log`: every frame on the vehicle's CAN bus in candump's log format
   (python-can's CanutilsLogWriter), timestamps in simulated seconds.
 
+and for the fleet `fleet.csv` (the coordination error at every log row) and `contacts.csv`
+(one row per hull contact event, sitl.separation; the header alone when there was none).
+
 Keeps the cross-track statistics that `report.json` gives (RMS on the straight legs,
 after a settling time).  The truth cross-track and progress are measured on the
 simulator's own path of each mission (sitl.path_geometry), not with the autopilot's code.
@@ -26,6 +29,7 @@ from messages.units import US_PER_S
 from sitl.coordination_metrics import CoordinationMetrics
 from sitl.dynamics import medusa
 from sitl.path_geometry import ReferencePath
+from sitl.separation import CONTACT_CSV_COLUMNS, ContactEvent
 
 CSV_COLUMNS = (
     "t_s", "north_m", "east_m", "psi_rad", "u_m_s", "v_m_s", "r_rad_s",
@@ -108,6 +112,13 @@ class RunLog:
         self._fleet_file = open(out_dir / "fleet.csv", "w", newline="")
         self._fleet_csv = csv.writer(self._fleet_file, lineterminator="\n")
         self._fleet_csv.writerow(FLEET_CSV_COLUMNS)
+        self._contacts_file = open(out_dir / "contacts.csv", "w", newline="")
+        self._contacts_csv = csv.writer(self._contacts_file, lineterminator="\n")
+        self._contacts_csv.writerow(CONTACT_CSV_COLUMNS)
+
+    def contact(self, event: ContactEvent) -> None:
+        """A row of contacts.csv: the start of a hull contact."""
+        self._contacts_csv.writerow(event.csv_row())
 
     def can_frame(self, i: int, msg: can.Message) -> None:
         msg.channel = self._can_labels[i]
@@ -176,6 +187,7 @@ class RunLog:
         return track.path.cross_track_m(north_m, east_m, s), track.path.on_straight(s)
 
     def close(self) -> None:
+        self._contacts_file.close()
         self._fleet_file.close()
         for f in self._csv_files:
             f.close()

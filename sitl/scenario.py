@@ -16,6 +16,7 @@ from typing import Any
 from autopilot.optical_config import ALIGN_MODES
 from autopilot.params import PARAMETERS
 from messages.comms_modes import parse_comms
+from messages.hull import HullParams, check_lateral_offsets, check_start_poses
 from messages.optical_plan import OpticalPlanError, PlanEntry, parse_optical_plan
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
 from messages.signing_key import SigningKeyError, signing_key_from_hex
@@ -114,6 +115,12 @@ class Scenario:
     # plan text in the format of messages.optical_plan. Empty: the default lane rule for
     # every vehicle; given: exactly these plans, a vehicle left out has no optical partner.
     optical_plan: dict[str, str] = field(default_factory=dict)
+    # Every vehicle's hull footprint and the margin plans keep (messages.hull): the world
+    # records contacts of the footprints, the launcher refuses formations and starts that
+    # break the margin.
+    hull: HullParams = HullParams()
+    # true: the first hull contact ends the run (the launcher exits 1); false: only recorded
+    stop_on_contact: bool = False
 
     def offsets_m(self) -> list[float]:
         if self.formation_offsets_m:
@@ -146,6 +153,22 @@ class Scenario:
 
     def start(self, index: int) -> VehicleStart:
         return self.starts[index] if index < len(self.starts) else VehicleStart()
+
+    def start_poses(self) -> list[tuple[float, float, float]]:
+        """Each vehicle's start (along_m, right_m, heading_rad) in the frame of the survey's
+        first leg, its origin at the reference path's start: every vehicle's path starts
+        abreast at its lateral offset (gcs_tools.survey), and its [[starts]] entry moves it
+        from there (as sitl.fleet.initial_states places it)."""
+        return [(self.start(i).along_m, offset + self.start(i).right_m,
+                 math.radians(self.start(i).heading_error_deg)) for i, offset in enumerate(self.offsets_m())]
+
+    def _check_separation(self) -> None:
+        """Formation lanes at least beam + margin apart, and no two start footprints too close."""
+        key = "formation_offsets_m" if self.formation_offsets_m else "formation_spacing_m"
+        check_lateral_offsets(self.offsets_m(), self.hull, key)
+        check_start_poses(self.start_poses(), self.hull, "[[starts]]",
+                          "move them apart with along_m / right_m in [[starts]], or widen "
+                          f"{key}")
 
     def validate(self) -> Scenario:
         if not 1 <= self.vehicles <= 255:
@@ -190,7 +213,9 @@ class Scenario:
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
-        self.offsets_m()
+        if not isinstance(self.stop_on_contact, bool):
+            raise ValueError(f"stop_on_contact must be true or false, got {self.stop_on_contact!r}")
+        self._check_separation()
         self.optical_plans()
         if self.optical.enabled:
             pan_max_deg = self.autopilot_params.get("OPT_PAN_MAX_DEG", _default_param("OPT_PAN_MAX_DEG"))
@@ -206,7 +231,8 @@ def _default_param(name: str) -> float:
 
 
 _NESTED = {"lawnmower": LawnmowerSpec, "current": CurrentSpec, "sensors": NavSensorParams, "esc": EscParams,
-           "acoustic": AcousticParams, "modem": ModemParams, "optical": OpticalSpec, "pan": PanServoParams}
+           "acoustic": AcousticParams, "modem": ModemParams, "optical": OpticalSpec, "pan": PanServoParams,
+           "hull": HullParams}
 
 
 def _build(cls, table: dict[str, Any], where: str):

@@ -34,6 +34,10 @@ axis (true heading + the servo's true pan angle); TICK carries each optical mode
 receptions, photodiode readings and status, DONE the frames to send, and optical.csv logs
 every pair. Disabled (the default), none of that exists and the run is what it was before.
 
+After every physics step the world checks the separation of every pair of vehicles from the
+truth (sitl.separation, with the scenario's [hull]): hull contacts go to contacts.csv through
+the run log and, with the scenario's stop_on_contact, end the run at that step.
+
 Reads: the scenario, the autopilots' DONE frames and CAN frames. Writes: TICK frames,
 ESC and pan servo CAN frames, the run log through `RunLog`, and optical.csv.
 """
@@ -63,6 +67,7 @@ from sitl.pacer import Pacer
 from sitl.progress import PROGRESS_PERIOD_S
 from sitl.run_log import TruthSnapshot
 from sitl.scenario import Scenario, parse_comms
+from sitl.separation import SeparationMonitor
 
 log = logging.getLogger("sitl.world")
 
@@ -179,6 +184,9 @@ class World:
         # vehicle index -> (autopilot, tick time) of ticks sent whose DONE is not read yet
         self._outstanding: dict[int, tuple[AutopilotEndpoint, int]] = {}
         self._deferred_rows: list[tuple[TruthSnapshot, OpticalSnapshot | None]] = []
+        # hull contacts and the closest approach, from the truth at every physics step
+        self.separation = SeparationMonitor(n, scenario.hull)
+        self._check_separation()
         self.on_progress: Callable[[World], None] | None = None
         #: set from another thread (e.g. a test or a UI) to end the run at the next step
         self.stop_requested = False
@@ -270,6 +278,7 @@ class World:
         current = self.current.step(self.dt_s)
         self.state = medusa.step(self.state, tau, current, self.dt_s, self.model_params)
         self.t_us = t_us + self.dt_us
+        self._check_separation()
         for i, suite in enumerate(self.sensors):
             ap = self.autopilots.get(i)
             readings = suite.sample(self.t_us, self.state[i])
@@ -284,6 +293,15 @@ class World:
         if self.optical is not None:
             self._step_optical()
         self.pacer.wait_until(self.t_s)
+
+    def _check_separation(self) -> None:
+        for ev in self.separation.update(self.t_us, self.state):
+            log.warning("hull contact: vehicles %d and %d at t=%.2f s, closing at %.3f m/s",
+                        ev.vehicle_i, ev.vehicle_j, ev.t_s, ev.closing_speed_m_s)
+            if self.run_log is not None:
+                self.run_log.contact(ev)
+            if self.scenario.stop_on_contact:
+                self.stop_requested = True
 
     def _step_optical(self) -> None:
         pan_rad = [vb.pan.advance(self.t_us) for vb in self.vbus]

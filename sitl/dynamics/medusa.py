@@ -7,6 +7,9 @@ Writes:  the state derivative (``derivative``) or the state one step later (``st
 Rate:    called by the world at its physics rate (default 100 Hz) for the whole fleet.
 Params:  ``MedusaParams`` (mass, yaw inertia, added mass, linear and quadratic damping,
          from the DSOR-ISR MEDUSA simulator configuration, see facts.md).
+         The hull's footprint (length, beam) and the margin plans keep around it are
+         ``messages.hull.HullParams``, declared there because the ground tools plan with
+         them too; the world checks separation with them (sitl.separation).
 
 Frames: NED, x north, y east, psi measured from north, clockwise positive. Body frame
 origin at the centre of gravity, x forward, y starboard.
