@@ -6,9 +6,11 @@ import math
 import pytest
 
 from messages import lockstep as ls
+from messages.hull import DEFAULT_HULL
 from sitl.fleet import run_fleet
 from sitl.run_log import CROSS_TRACK_SETTLE_S
 from sitl.scenario import FaultSpec
+from sitl.separation import CONTACT_CSV_COLUMNS
 
 from .fleet_helpers import read_csv, scenario
 
@@ -49,10 +51,23 @@ def test_demo_fleet_completes_and_writes_the_run_folder(tmp_path):
         assert (tmp_path / f"vehicle_{vid}_can.log").stat().st_size > 0
     # the run ends when the missions do, well before the scenario's duration limit
     assert on_disk["sim_time_s"] < 1500.0
+    # the formation keeps its hulls apart: no contact, the closest approach wider than a hull
+    fleet = on_disk["fleet"]
+    assert fleet["contacts"] == 0 and fleet["first_contact"] is None
+    assert all(v["contacts"] == 0 for v in on_disk["vehicles"].values())
+    assert fleet["min_separation_m"] > DEFAULT_HULL.beam_m
+    assert fleet["min_separation_pair"] in ("1-2", "1-3", "2-3")
+    assert 0.0 <= fleet["min_separation_t_s"] <= on_disk["sim_time_s"]
+    assert (tmp_path / "contacts.csv").read_text() == ",".join(CONTACT_CSV_COLUMNS) + "\n"
 
 
 def _csvs(path):
     return {p.name: p.read_bytes() for p in sorted(path.glob("vehicle_*.csv"))}
+
+
+def _run_files(path):
+    """Every CSV of the run folder: the vehicles', fleet.csv, acoustic.csv and contacts.csv."""
+    return {p.name: p.read_bytes() for p in sorted(path.glob("*.csv"))}
 
 
 def test_same_seed_gives_identical_csv_and_other_seed_differs(tmp_path):
@@ -66,6 +81,9 @@ def test_same_seed_gives_identical_csv_and_other_seed_differs(tmp_path):
     assert len(ca) == 6  # truth/belief CSV and the autopilot's coordination log per vehicle
     assert ca == cb
     assert all(ca[name] != cc[name] for name in ca)
+    fa, fb = _run_files(a), _run_files(b)
+    assert {"contacts.csv", "fleet.csv"} <= set(fa)
+    assert fa == fb
 
 
 KILL_AT_S = 60.0
