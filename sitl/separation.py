@@ -18,10 +18,12 @@ a pair whose centres are farther apart than twice the half diagonal cannot touch
 the pairs closer than that get the oriented-rectangle test (messages.hull). Up to
 FLOAT_PATH_MAX_VEHICLES vehicles a loop over the pairs on Python floats; above that all pairs
 at once in numpy, where numpy's fixed cost per call (about 1 us) is spread over many pairs.
-Measured per check on the development machine (shared with other work, so +-30 %): 3
-vehicles 3.5 us (pairs apart) and 5 us (all pairs within the broad phase, as in the paper's
-1.2 m formation), 30 vehicles 15 us and 66 us; the numpy path at 3 vehicles took 17 and
-49 us, the float path at 30 vehicles 130 and 170 us, and the two cross near 10 vehicles.
+Measured per check (10^5 calls, on the development machine shared with other work, so the
+spread of two sessions is given): 3 vehicles 2.3-3.5 us with the pairs apart and 4.6-5.3 us
+with all pairs within the broad phase (as in the paper's 1.2 m formation); 30 vehicles 14-15
+us and 43-66 us. The numpy path at 3 vehicles took 17 and 49 us, the float path at 30
+vehicles 130 and 170 us; the two cross near 10 vehicles. Against the world's whole step
+(about 340 us in the demo, 730 us in the paper run with its optical link) that is about 1 %.
 
 An event is the start of a contact; a contact that continues over many steps is one event,
 and the same pair parting and touching again is a second one. The world has no contact
