@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m sitl.fleet --scenario sitl/scenarios/demo.toml --out runs/$$(date -u +%Y%m%dT%H%M%SZ)
+	$(PY) -m sitl.demo --out runs/$$(date -u +%Y%m%dT%H%M%SZ)
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -365,6 +365,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--out", type=FsPath, help="run folder to write (default runs/<date-time>)")
     ap.add_argument("--no-mission", action="store_true", help="start vehicles idle, waiting for a ground station")
     ap.add_argument("--can-port-base", type=int, help="vehicle i's CAN bus is UDP port base + i")
+    ap.add_argument("--mavlink-port-base", type=int,
+                    help="vehicle i answers MAVLink on UDP 127.0.0.1:(base + i); two fleets on one host need "
+                         "distinct bases")
     ap.add_argument("--comms", help="coordination broadcasts: continuous, periodic:HZ, time or state")
     ap.add_argument("--align", choices=sorted(ALIGN_MODES),
                     help="beam alignment law of every vehicle for the whole run (default: the scenario's, "
@@ -377,7 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
         overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
-                         can_port_base=args.can_port_base, no_mission=True if args.no_mission else None,
+                         can_port_base=args.can_port_base, mavlink_port_base=args.mavlink_port_base,
+                         no_mission=True if args.no_mission else None,
                          comms=args.comms, align=args.align)
         scenario = load_scenario(args.scenario, **overrides)
         if args.speedup is not None:

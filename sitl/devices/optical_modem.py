@@ -166,6 +166,10 @@ class OpticalModem:
         self._inbox.append((delivery.payload, delivery.rx_end_us))
         self._received += 1
 
+    def reading_due(self, t_us: int) -> bool:
+        """Whether ``step(t_us)`` takes a photodiode reading (it reads the medium's power)."""
+        return t_us >= self._next_report_us
+
     def step(self, t_us: int) -> None:
         """Take the photodiode readings due by ``t_us`` (call after the medium's advance)."""
         if t_us < self._next_report_us:

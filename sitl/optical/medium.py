@@ -308,6 +308,21 @@ class OpticalMedium:
             self.on_transmit(start_us, node, payload)
         return end_us
 
+    def frames_due(self, t_us: int) -> bool:
+        """Whether a frame in the air ends by ``t_us`` (so ``advance`` has one to judge)."""
+        return any(f.end_us <= t_us for f in self._pending)
+
+    def advance_clock(self, t_us: int) -> None:
+        """Move the medium's time to ``t_us`` without new geometry: for steps where no frame
+        ends (``frames_due`` is False) and nobody reads the power, so the geometry of the last
+        ``advance`` is not looked at. ValueError if time went backwards or a frame is due."""
+        t_us = _check_time(t_us)
+        if t_us < self._now_us:
+            raise ValueError(f"t_us = {t_us} is before the medium's time {self._now_us}")
+        if self.frames_due(t_us):
+            raise ValueError(f"a frame ends by t_us = {t_us}: advance() must judge it")
+        self._now_us = t_us
+
     def advance(self, t_us: int, positions_ne_m, beam_axes_rad) -> list[Delivery]:
         """Take the heads' geometry at ``t_us`` and decide every frame that ended by then;
         returns the decoded ones, in (end time, receiver, frame number) order.

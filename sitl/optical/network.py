@@ -102,6 +102,8 @@ class OpticalNetwork:
         self._rx_inbox: list[list[ls.ModemRx]] = [[] for _ in range(n_vehicles)]
         self._power_inbox: list[list[ls.OpticalPower]] = [[] for _ in range(n_vehicles)]
         self._positions = np.zeros((n_vehicles, 2))
+        #: (t_us, states, pan) of the last step, when its geometry was not worked out
+        self._stale: tuple[int, np.ndarray, np.ndarray] | None = None
         self.submitted = [0] * n_vehicles
         self.refused = [0] * n_vehicles
         self.rows: list[OpticalRow] = []
@@ -121,19 +123,33 @@ class OpticalNetwork:
 
     # ----------------------------------------------------------------- step
     def step(self, t_us: int, states: np.ndarray, pan_rad) -> None:
-        """The heads' geometry at ``t_us``: decide receptions, sample the photodiodes."""
-        positions, axes = head_geometry(states, pan_rad, self.spec.head_forward_m,
-                                        self.spec.head_starboard_m)
-        self._positions = positions
-        for d in self.medium.advance(t_us, positions, axes):
-            self.modems[d.receiver].deliver(d)
-            self._last_rx_us[d.receiver][d.sender] = d.rx_end_us
+        """The heads' geometry at ``t_us``: decide receptions, sample the photodiodes.
+
+        The geometry (pointing errors, the power matrix) is worked out only at steps where
+        something reads it: a frame ends, a photodiode reading is due, or the log asks for a
+        snapshot (then from the step's states, kept for it). Between, the medium's clock
+        moves alone. Every value read is the one an every-step computation would give, at a
+        fifth of the cost on an idle link (readings at 20 Hz, physics at 100 Hz)."""
+        if self.medium.frames_due(t_us) or any(m.reading_due(t_us) for m in self.modems):
+            self._stale = None
+            self._update_geometry(t_us, states, pan_rad)
+        else:
+            self.medium.advance_clock(t_us)
+            self._stale = (t_us, np.array(states, dtype=float), np.array(pan_rad, dtype=float))
         for i, modem in enumerate(self.modems):
             modem.step(t_us)
             for payload, rx_us in modem.take_received():
                 self._rx_inbox[i].append(ls.ModemRx(rx_us, payload))
             for reading_us, dbm in modem.take_power_readings():
                 self._power_inbox[i].append(ls.OpticalPower(reading_us, dbm))
+
+    def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> None:
+        positions, axes = head_geometry(states, pan_rad, self.spec.head_forward_m,
+                                        self.spec.head_starboard_m)
+        self._positions = positions
+        for d in self.medium.advance(t_us, positions, axes):
+            self.modems[d.receiver].deliver(d)
+            self._last_rx_us[d.receiver][d.sender] = d.rx_end_us
 
     def take_received(self, vehicle: int) -> tuple[ls.ModemRx, ...]:
         out, self._rx_inbox[vehicle] = tuple(self._rx_inbox[vehicle]), []
@@ -150,6 +166,11 @@ class OpticalNetwork:
     # ---------------------------------------------------------------- truth
     def snapshot(self, t_us: int) -> OpticalSnapshot:
         """Every pair's truth at the last ``step`` (the world logs it with the beliefs later)."""
+        if self._stale is not None:
+            stale_t_us, states, pan_rad = self._stale
+            self._stale = None
+            # No frame ends by then (step checked), so this judges nothing: geometry only.
+            self._update_geometry(stale_t_us, states, pan_rad)
         pairs = []
         for i, j in combinations(range(self.n), 2):
             pairs.append(PairTruth(
