@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.fs_root is not None:
         try:
             bulk = BulkTransfer(params, OpticalLink(args.vehicle_id), args.fs_root,
-                                partner=lambda: vehicle.status().optical.partner_id, transfer_log=transfer_log)
+                                partner=lambda: vehicle.alignment.partner_id, transfer_log=transfer_log)
         except (ValueError, OSError) as exc:
             print(f"autopilot {args.vehicle_id}: FTP root {args.fs_root}: {exc}", file=sys.stderr)
             bus.shutdown()
