@@ -39,9 +39,11 @@ TWINS_DIR = "twins"
 #: Each fleet's CAN and MAVLink port bases are this far from the previous fleet's: room for
 #: up to this many vehicles each.
 PORT_BASE_STEP = 300
-#: Default port bases of the first fleet (the demo's own, clear of the single-fleet defaults).
-DEFAULT_CAN_PORT_BASE = 46000
-DEFAULT_MAVLINK_PORT_BASE = 46900
+#: Default port bases of the first fleet: the demo's own, clear of the single-fleet defaults,
+#: of the ranges the test suite's fleets take (tests/integration/fleet_helpers.py) and of
+#: Linux's ephemeral ports (32768-60999).
+DEFAULT_CAN_PORT_BASE = 61000
+DEFAULT_MAVLINK_PORT_BASE = 62000
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
