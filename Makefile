@@ -19,13 +19,8 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(PY) -m sitl.demo --out runs/$$(date -u +%Y%m%dT%H%M%SZ)
 
-# The ground-FTP module runs in a process of its own: after the other fleet tests in the same
-# process its pymavlink get times out (mavftp gives a burst read up after 4.5 s of silence);
-# alone it passes every time. The cause is being looked for (see the issue notes).
-FTP_GROUND := tests/integration/test_ftp_ground.py
 test: $(STAMP)
-	$(PY) -m pytest -q --ignore=$(FTP_GROUND)
-	$(PY) -m pytest -q $(FTP_GROUND)
+	$(PY) -m pytest -q
 
 lint: $(STAMP)
 	$(PY) -m ruff check .
