@@ -35,7 +35,7 @@ from autopilot.links.ground_link import GroundLink
 from autopilot.links.lockstep_client import LockstepClient
 from autopilot.links.optical_link import OpticalLink
 from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEndpoint
-from autopilot.mavlink.ftp_server import FtpServer
+from autopilot.mavlink.ftp_server import GROUND_BURST_MAX_PACKETS, FtpServer
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
 from autopilot.subsystems.bulk_transfer import BulkTransfer
@@ -197,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
             port = args.mavlink_port if args.mavlink_port is not None else VEHICLE_PORT_BASE + args.vehicle_id
             endpoint = MavlinkEndpoint(args.vehicle_id, bind_address=(LOOPBACK, port), gcs_address=gcs_address,
                                        signing_key=signing_key, tlog_path=args.tlog)
-            services = [FtpServer(args.vehicle_id, endpoint.component_id, args.fs_root, (UPLOAD_DIR,))] \
+            services = [FtpServer(args.vehicle_id, endpoint.component_id, args.fs_root, (UPLOAD_DIR,),
+                                  burst_max_packets=GROUND_BURST_MAX_PACKETS)] \
                 if args.fs_root is not None else []
             ground = GroundLink(vehicle, params, endpoint, origin, services)
         if mission_items is not None:

@@ -17,8 +17,8 @@ import threading
 import numpy as np
 import pytest
 
-from autopilot.mavlink.ftp_server import BURST_MAX_PACKETS, FtpServer
-from autopilot.mavlink.ftp_wire import ERR_EOF, FtpFrame, file_crc32, frame_of
+from autopilot.mavlink.ftp_server import BURST_MAX_PACKETS, GROUND_BURST_MAX_PACKETS, FtpServer
+from autopilot.mavlink.ftp_wire import ERR_EOF, OP_BURST_READ_FILE, FtpFrame, file_crc32, frame_of
 from messages import dialect
 
 mavftp = pytest.importorskip("pymavlink.mavftp")
@@ -105,9 +105,15 @@ def root(tmp_path):
     return fs
 
 
+#: Both burst lengths the vehicle uses: the optical link's, and the ground link's short one.
+BURST_LENGTHS = pytest.mark.parametrize("gcs", [BURST_MAX_PACKETS, GROUND_BURST_MAX_PACKETS],
+                                        ids=["optical_bursts", "ground_bursts"], indirect=True)
+
+
 @pytest.fixture
-def gcs(root):
-    vehicle = UdpVehicle(FtpServer(*VEHICLE, root))
+def gcs(root, request):
+    burst_max_packets = getattr(request, "param", BURST_MAX_PACKETS)
+    vehicle = UdpVehicle(FtpServer(*VEHICLE, root, burst_max_packets=burst_max_packets))
     conn = dialect.connection(f"udpout:127.0.0.1:{vehicle.port}", *GCS)
     try:
         settings = mavftp.MAVFTPSettings([
@@ -141,8 +147,9 @@ def test_list_root_and_subdirectory(gcs, root):
     assert got == {p.name: p.stat().st_size for p in (root / "survey").iterdir()}
 
 
+@BURST_LENGTHS
 def test_get_largest_file_bytes_and_crc_match(gcs, root, tmp_path, caplog):
-    ftp, _ = gcs
+    ftp, vehicle = gcs
     listing = ftp.cmd_list(["/survey"]).directory_listing
     largest = max((e for e in listing if not e.is_dir), key=lambda e: e.size_b)
     local = tmp_path / "got.bin"
@@ -150,6 +157,10 @@ def test_get_largest_file_bytes_and_crc_match(gcs, root, tmp_path, caplog):
     assert ret.error_code == mavftp.FtpError.Success
     on_disk = (root / "survey" / largest.name).read_bytes()
     assert local.read_bytes() == on_disk
+    # every burst stopped at the server's length, and the client asked for each next one
+    bursts = "".join("|" if f.burst_complete else "." for f in vehicle.replies if f.req_opcode == OP_BURST_READ_FILE)
+    longest_burst = max(len(b) + 1 for b in bursts.split("|")[:-1])
+    assert longest_burst == min(vehicle.server.burst_max_packets, -(-len(on_disk) // PYMAVLINK_BURST_BYTES))
     with caplog.at_level(logging.INFO):
         ret = ftp.cmd_crc([f"/survey/{largest.name}"])
     assert ret.error_code == mavftp.FtpError.Success
@@ -157,6 +168,7 @@ def test_get_largest_file_bytes_and_crc_match(gcs, root, tmp_path, caplog):
     assert int(reported, 16) == file_crc32(root / "survey" / largest.name)
 
 
+@BURST_LENGTHS
 @pytest.mark.parametrize("name", ["exact.bin", "exact_burst.bin"])
 def test_exact_multiple_of_the_burst_chunk_ends_cleanly(gcs, root, tmp_path, name):
     ftp, vehicle = gcs

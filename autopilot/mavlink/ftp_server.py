@@ -126,11 +126,19 @@ MAX_SESSIONS = 4
 SESSION_RECLAIM_S = 3.0
 #: A session idle this long is closed by poll (ArduPilot's 20 s).
 SESSION_TIMEOUT_S = 20.0
-#: Packets per burst per poll: at a 50 Hz poll, 4 x 239 B is about 48 kB/s per burst.
+#: Packets per burst per poll: at the 20 Hz base loop, 4 x 239 B is about 19 kB/s per burst.
 BURST_PACKETS_PER_POLL = 4
 #: ACKs in one burst before burst_complete; the client asks again to go on.  Small enough
 #: that a stream the client stopped wanting does not run long.
 BURST_MAX_PACKETS = 200
+#: ACKs in one burst on the ground link (5 polls, 0.25 s of vehicle time at 20 Hz).
+#: pymavlink's mavftp sends nothing while a burst streams and gives the read up as
+#: RemoteReplyTimeout once it has sent nothing for its idle_detection_time of *wall*
+#: time (3.7 s by default).  A 200-packet burst lasts 2.5 s of vehicle time, so on a
+#: simulation running below real time (a loaded host, or mavftp's own busy wait sharing
+#: the host) a 40 kB get died mid-stream.  Short bursts make the client ask again every
+#: 4.8 kB, which re-arms its idle timer, at the cost of one request per burst.
+GROUND_BURST_MAX_PACKETS = 20
 #: Largest file an upload may make (a path file or a plan is a few kB).
 MAX_UPLOAD_FILE_BYTES = 16 * 1024 * 1024
 

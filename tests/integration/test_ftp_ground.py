@@ -107,22 +107,6 @@ def test_the_ground_setup_put_each_plan_and_the_partners_paths_on_board(fleet):
                                                          .read_text())}) == [1, 3]  # the middle one serves both
 
 
-def get_with_one_retry(ftp, remote: str, local) -> object:
-    """mavftp's get, tried again once if mavftp gave it up on a timeout, as a ground-station
-    user would: mavftp ends a burst read after MAX_IDLE_S of link silence, and once in a
-    full suite (the fleet's world thread and this client share one process and its GIL) a
-    burst's lost packets were not re-requested in time. A refusal is never retried."""
-    for _ in range(2):
-        assert ftp.cmd_get([remote, str(local)]).error_code == mavftp.FtpError.Success
-        code = ftp.process_ftp_reply("get", timeout=GET_TIMEOUT_S).error_code
-        if code != mavftp.FtpError.RemoteReplyTimeout:
-            return code
-    return code
-
-
-@pytest.mark.xfail(reason="open problem (issue 8 stays open on it): from a fresh clone this get ends in "
-                          "RemoteReplyTimeout every time (4 suites of 4), while in the long-lived checkout it "
-                          "passed 7 runs of 7; the cause is not found yet", strict=False)
 def test_mavftp_lists_the_root_and_fetches_the_largest_survey_file(fleet, tmp_path, caplog):
     conn = connect(fleet)
     try:
@@ -141,7 +125,10 @@ def test_mavftp_lists_the_root_and_fetches_the_largest_survey_file(fleet, tmp_pa
         assert set(listed) - set(complete) <= {MANIFEST_NAME} | {n for n in listed if n.endswith(PARTIAL_SUFFIX)}
         largest = max(complete, key=lambda n: (complete[n], n))
         local = tmp_path / largest
-        assert get_with_one_retry(ftp, f"/survey/{largest}", local) == mavftp.FtpError.Success
+        # one get, not retried: the vehicle's short ground bursts keep mavftp's idle timer
+        # (wall time, which runs on while the simulation is slow) from ending the read
+        assert ftp.cmd_get([f"/survey/{largest}", str(local)]).error_code == mavftp.FtpError.Success
+        assert ftp.process_ftp_reply("get", timeout=GET_TIMEOUT_S).error_code == mavftp.FtpError.Success
         on_disk = (survey / largest).read_bytes()
         assert local.read_bytes() == on_disk
         assert [r.vehicle_id for r in iter_records(on_disk)] == [VEHICLE] * len(list(iter_records(on_disk)))
