@@ -20,8 +20,6 @@ from sitl.devices.esc import EscParams
 from .can_world import BACKENDS, DELIVERY_GUARD_S, US_PER_S, CanWorld, bus_pair
 
 NODE_ID = 10
-#: DroneCAN: the low 7 bits of a frame's CAN id are its source node id
-SOURCE_NODE_MASK = 0x7F
 STATUS_PERIOD_US = round(US_PER_S / EscParams().status_rate_hz)
 
 
@@ -128,27 +126,30 @@ def test_command_task_sends_the_thrust_source_command(buses, world, link):
 
 
 class Recorder:
-    """A second CAN node of the autopilot (e.g. a pan actuator's link): sees every frame."""
+    """A second CAN node of the autopilot (e.g. a pan actuator's link): sees every transfer."""
 
     def __init__(self, log: list, name: str) -> None:
         self.log = log
         self.name = name
         self.frames_sent = 0
+        self.decoder = None
 
-    def ingest(self, frame) -> None:
-        self.log.append((self.name, frame.arbitration_id))
+    def on_transfer(self, transfer) -> None:
+        self.log.append((self.name, transfer.source_node_id, transfer.data_type_name))
 
 
-def test_port_hands_every_frame_to_every_node_in_attach_order(buses, world, port):
+def test_port_hands_every_transfer_to_every_node_in_attach_order(buses, world, port):
     log: list = []
-    port.attach(Recorder(log, "first"))
-    port.attach(Recorder(log, "second"))
+    first, second = Recorder(log, "first"), Recorder(log, "second")
+    port.attach(first)
+    port.attach(second)
+    assert first.decoder is second.decoder is port.decoder  # one decoder for the bus
     world.step(0, buses[0])
     port.on_tick(world.tick(1, 0))
-    ids = [arb for name, arb in log if name == "first"]
-    assert ids and ids == [arb for name, arb in log if name == "second"]
-    assert [name for name, _ in log] == ["first", "second"] * len(ids)
-    assert set(codec.ESC_NODE_IDS) <= {arb & SOURCE_NODE_MASK for arb in ids}
+    seen = [t for name, *t in log if name == "first"]
+    assert seen and seen == [t for name, *t in log if name == "second"]
+    assert [name for name, *_ in log] == ["first", "second"] * len(seen)
+    assert set(codec.ESC_NODE_IDS) <= {node for node, _ in seen}
 
 
 def test_tx_count_is_what_the_autopilot_put_on_the_bus(buses, port, link):

@@ -54,20 +54,14 @@ class EscLink:
             self.bus.send(f)
             self.frames_sent += 1
 
-    def sync(self, peer_sender_id: int, peer_count: int, timeout_s: float) -> None:
-        """Take in every frame the world has sent up to its count (lockstep)."""
-        if hasattr(self.bus, "recv_until"):
-            frames = self.bus.recv_until(peer_sender_id, peer_count, timeout_s)
-        else:
-            frames = []
-            while (m := self.bus.recv(0.0)) is not None:
-                frames.append(m)
-        for f in frames:
-            self.ingest(f)
-
     def ingest(self, frame: can.Message) -> None:
+        """One frame off the bus (when no CanBusPort decodes for this link)."""
         d = self.decoder.feed(frame)
-        if d is None or d.data_type_name != ESC_STATUS_TYPE:
+        if d is not None:
+            self.on_transfer(d)
+
+    def on_transfer(self, d: codec.DecodedTransfer) -> None:
+        if d.data_type_name != ESC_STATUS_TYPE:
             return
         p = d.payload
         self.esc[int(p.esc_index)] = EscState(d.timestamp_s, int(p.rpm), float(p.voltage), float(p.current),

@@ -88,8 +88,13 @@ class PanLink:
         return value
 
     def ingest(self, frame: can.Message) -> None:
+        """One frame off the bus (when no CanBusPort decodes for this link)."""
         d = self.decoder.feed(frame)
-        if d is None or d.data_type_name != codec.ACTUATOR_STATUS_TYPE_NAME or d.source_node_id != self.servo_node_id:
+        if d is not None:
+            self.on_transfer(d)
+
+    def on_transfer(self, d: codec.DecodedTransfer) -> None:
+        if d.data_type_name != codec.ACTUATOR_STATUS_TYPE_NAME or d.source_node_id != self.servo_node_id:
             return
         try:
             actuator_id = int(d.payload.actuator_id)

@@ -1,10 +1,11 @@
 """The vehicle's CAN bus: one driver that every CAN node of the autopilot listens through.
 
 Each tick it takes in the frames the world has sent (in SITL: exactly up to the count the
-TICK announces, which makes a run deterministic; on any other bus: whatever is queued)
-and hands every frame to each attached node, in the order they were attached. The ESC
-link is one node; a pan-axis actuator link would be another, on the same bus, without
-either knowing of the other.
+TICK announces, which makes a run deterministic; on any other bus: whatever is queued),
+reassembles them into DroneCAN transfers once, with one decoder for the bus, and hands
+every transfer to each attached node, in the order they were attached. The ESC link is
+one node; the pan-axis actuator link is another, on the same bus, without either knowing
+of the other.  (Each node decoding every frame itself cost a tenth of an autopilot's CPU.)
 
 Reads: frames from the bus. Writes: nothing (nodes send on the bus themselves).
 Parameters: the lockstep sync timeout (wall seconds to wait for the world's frames).
@@ -17,6 +18,7 @@ from typing import Protocol, runtime_checkable
 import can
 
 from autopilot.scheduler import Task
+from messages import dronecan as codec
 from messages import lockstep as ls
 
 #: recv timeout that only drains what is already queued
@@ -24,11 +26,14 @@ DRAIN_NOW_S = 0.0
 
 
 class CanNode(Protocol):
-    """A node of the autopilot on this bus: it sees every frame, and counts what it sends."""
+    """A node of the autopilot on this bus: it sees every transfer, and counts what it sends.
+    Attached, it shares the port's decoder (its ``decoder``), whose counts of thrown-away
+    frames are then the bus's."""
 
     frames_sent: int
+    decoder: codec.TransferDecoder
 
-    def ingest(self, frame: can.Message) -> None: ...
+    def on_transfer(self, transfer: codec.DecodedTransfer) -> None: ...
 
 
 @runtime_checkable
@@ -47,9 +52,11 @@ class CanBusPort:
         self.bus = bus
         self.sync_timeout_s = sync_timeout_s
         self._lockstep: LockstepBus | None = bus if isinstance(bus, LockstepBus) else None
+        self.decoder = codec.TransferDecoder()
         self._nodes: list[CanNode] = []
 
     def attach(self, node: CanNode) -> None:
+        node.decoder = self.decoder
         self._nodes.append(node)
 
     @property
@@ -69,16 +76,19 @@ class CanBusPort:
         return []
 
     def on_tick(self, tick: ls.Tick) -> None:
-        """Every frame the world has sent up to the tick's count, to every node."""
+        """Every transfer in the frames the world has sent up to the tick's count, to every node."""
         if self._lockstep is not None:
             frames = self._lockstep.recv_until(tick.world_can_sender_id, tick.world_can_tx_count, self.sync_timeout_s)
         else:
             frames = []
             while (frame := self.bus.recv(DRAIN_NOW_S)) is not None:
                 frames.append(frame)
+        decode = self.decoder.feed
         for frame in frames:
-            for node in self._nodes:
-                node.ingest(frame)
+            transfer = decode(frame)
+            if transfer is not None:
+                for node in self._nodes:
+                    node.on_transfer(transfer)
 
     def on_param_changed(self, name: str) -> None:
         pass
