@@ -28,6 +28,7 @@ ESC_CMD_RATE_HZ, ESC_MON_RATE_HZ, OPT_PAN_RATE_HZ; CAN_NODE_ID.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -85,12 +86,24 @@ class VehicleInterface(Protocol):
     def parameter_changed(self, name: str) -> CommandResult: ...
 
 
+def _changes_status(command):
+    """A command of Vehicle: the status snapshot is stale once it has run (see status())."""
+    @functools.wraps(command)
+    def run(self, *args, **kwargs):
+        try:
+            return command(self, *args, **kwargs)
+        finally:
+            self._status = None
+    return run
+
+
 class Vehicle:
     def __init__(self, params: ParamStore, can: CanBusPort, acoustic: AcousticLink,
                  coop_log: TextIO | None = None, extra_subsystems: Sequence[Subsystem] = (),
                  bulk: BulkTransfer | None = None,
                  fs_root: Path | None = None, origin: GeodeticOrigin = DEFAULT_ORIGIN) -> None:
         self._outbox = Outbox()
+        self._status: VehicleStatus | None = None   # see status()
         self.can = can
         self.esc_link = EscLink(can.bus, params.get_int("CAN_NODE_ID"))
         can.attach(self.esc_link)
@@ -112,34 +125,55 @@ class Vehicle:
 
     # ------------------------------------------------------------ each tick
     def on_tick(self, tick: ls.Tick) -> None:
+        self._status = None
         for subsystem in self.subsystems:
             subsystem.on_tick(tick)
 
     def tasks(self) -> list[Task]:
-        """Every subsystem's rows of the task table, in subsystem order."""
-        return [task for subsystem in self.subsystems for task in subsystem.tasks()]
+        """Every subsystem's rows of the task table, in subsystem order (each run of one
+        marks the status snapshot stale)."""
+        return [Task(task.name, task.rate_hz, self._marks_stale(task.fn), enabled=task.enabled)
+                for subsystem in self.subsystems for task in subsystem.tasks()]
+
+    def _marks_stale(self, fn):
+        def run(t_s: float, dt_s: float) -> None:
+            try:
+                fn(t_s, dt_s)
+            finally:
+                self._status = None
+        return run
 
     def status(self) -> VehicleStatus:
-        return VehicleStatus(self.mission.status(), self.navigation.status(), self.guidance.status(),
-                             self.coordination.status(), self.esc.status(), self.alignment.status(),
-                             bulk=self.bulk.status() if self.bulk is not None else BulkStatus())
+        """The vehicle as it is now. Built once and kept until the next tick's input, task
+        run or command (telemetry, the ground link, the survey recorder and the lockstep belief
+        all read it several times a tick, and building it was a tenth of an autopilot's time)."""
+        if self._status is None:
+            self._status = VehicleStatus(
+                self.mission.status(), self.navigation.status(), self.guidance.status(),
+                self.coordination.status(), self.esc.status(), self.alignment.status(),
+                bulk=self.bulk.status() if self.bulk is not None else BulkStatus())
+        return self._status
 
     def drain_outbox(self) -> tuple[VehicleEvent, ...]:
         return self._outbox.drain()
 
     # ------------------------------------------------------------- commands
+    @_changes_status
     def load_mission(self, mission: VehicleMission) -> CommandResult:
         """Replace the mission; a running mission stops and waits for a new start."""
         self.coordination.end()
         return self.mission.load(mission)
 
+    @_changes_status
     def clear_mission(self) -> CommandResult:
         self.coordination.end()
         return self.mission.clear()
 
+    @_changes_status
     def arm(self) -> CommandResult:
         return self.mission.arm()
 
+    @_changes_status
     def disarm(self) -> CommandResult:
         """Thrusters off at once; a running mission stops (a new start begins it again)."""
         result = self.mission.disarm()
@@ -147,9 +181,11 @@ class Vehicle:
         self.guidance.idle()
         return result
 
+    @_changes_status
     def start_mission(self, first_seq: int = 0, last_seq: int = WHOLE_MISSION) -> CommandResult:
         return self.mission.start(first_seq, last_seq)
 
+    @_changes_status
     def start_cooperative(self, command: CoopCommand) -> CommandResult:
         """The mission runs from the start at ``command.start_time_s``, its speed set by the
         coordination law; refused if it cannot start then or the session refuses its parameters."""
@@ -162,12 +198,15 @@ class Vehicle:
             return refused(str(exc))
         return self.mission.start_cooperative(command.start_time_s)
 
+    @_changes_status
     def pause(self) -> CommandResult:
         return self.mission.pause()
 
+    @_changes_status
     def resume(self) -> CommandResult:
         return self.mission.resume()
 
+    @_changes_status
     def parameter_changed(self, name: str) -> CommandResult:
         for subsystem in self.subsystems:
             subsystem.on_param_changed(name)
