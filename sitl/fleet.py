@@ -58,6 +58,7 @@ from messages.geodesy import GeodeticOrigin
 from messages.ports import LOOPBACK_HOST, can_port, mavlink_port
 from messages.units import US_PER_S
 from messages.wpl import read_wpl
+from sitl import autopilot_process
 from sitl.acoustic.network import AcousticNetwork
 from sitl.dynamics import medusa
 from sitl.fleet_report import ProcessMetrics, build_report, measure_processes, summary_table, write_report
@@ -116,9 +117,8 @@ def initial_states(scenario: Scenario, paths: list[ReferencePath]) -> np.ndarray
 
 
 def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out_dir: FsPath,
-                    mission: FsPath | None) -> subprocess.Popen:
+                    mission: FsPath | None) -> autopilot_process.AutopilotProcess | subprocess.Popen:
     cmd = [
-        sys.executable, "-m", "autopilot.main",
         "--vehicle-id", str(vehicle_id),
         "--lockstep", f"{LOOPBACK_HOST}:{lockstep_port}",
         "--can-interface", CAN_INTERFACE,
@@ -146,8 +146,7 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
     cmd += ["--set", f"OPT_ALIGN_MODE={ALIGN_MODES[scenario.align]}"]
-    logf = open(out_dir / f"vehicle_{vehicle_id}_autopilot.log", "w")
-    return subprocess.Popen(cmd, stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return autopilot_process.spawn(cmd, out_dir / f"vehicle_{vehicle_id}_autopilot.log")
 
 
 class Fleet:
@@ -157,7 +156,7 @@ class Fleet:
         self.scenario = scenario
         self.out_dir = FsPath(out_dir)
         self.quiet = quiet
-        self.processes: dict[int, subprocess.Popen] = {}
+        self.processes: dict[int, autopilot_process.AutopilotProcess | subprocess.Popen] = {}
         self.buses: list[can.BusABC] = []
         self.server: socket.socket | None = None
         self.world: World | None = None
@@ -307,7 +306,7 @@ class Fleet:
 
     def _measure_processes(self) -> None:
         live = [p.pid for p in self.processes.values() if p.poll() is None]
-        self.process_metrics = measure_processes(os.getpid(), live)
+        self.process_metrics = measure_processes(os.getpid(), live, autopilot_process.server_pid())
 
     def report(self) -> dict:
         """The run's report (see sitl.fleet_report)."""

@@ -68,10 +68,13 @@ class ProcessMetrics:
     cpu_time_s: dict[str, float | None] = field(default_factory=dict)
 
 
-def measure_processes(world_pid: int, autopilot_pids: Sequence[int]) -> ProcessMetrics:
-    """Peak memory and CPU time of the world and of the (still live) autopilot processes."""
+def measure_processes(world_pid: int, autopilot_pids: Sequence[int],
+                      autopilot_server_pid: int | None = None) -> ProcessMetrics:
+    """Peak memory and CPU time of the world and of the (still live) autopilot processes; the
+    CPU of the fork server the autopilots come from (their one shared import) counts as theirs."""
     rss = [m for m in (peak_rss_mb(pid) for pid in autopilot_pids) if m is not None]
-    cpus = [c for c in (cpu_time_s(pid) for pid in autopilot_pids) if c is not None]
+    server = [autopilot_server_pid] if autopilot_server_pid is not None else []
+    cpus = [c for c in (cpu_time_s(pid) for pid in [*autopilot_pids, *server]) if c is not None]
     return ProcessMetrics(
         peak_rss_mb={"world": peak_rss_mb(world_pid), "autopilot_max": max(rss) if rss else None},
         cpu_time_s={"world": cpu_time_s(world_pid),

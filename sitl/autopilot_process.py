@@ -1,0 +1,103 @@
+"""Starting the fleet's autopilot processes, each one `python -m autopilot.main ARGS`.
+
+An autopilot spends about 1.1 s of CPU importing (the DroneCAN DSDL parse, scipy, numpy,
+python-can, the generated MAVLink dialect) before its first tick: a fifth of the CPU of a
+3-vehicle, 300 s run, and half a minute for 30 vehicles. So the launcher imports
+`autopilot.main` once, in the standard library's fork server
+(multiprocessing's "forkserver" start method with that module preloaded), and each
+autopilot is a fork of it that runs `autopilot.main.main(ARGS)` exactly as the command line
+would: its own process, its own pid, its own log file on stdout and stderr, stdin from
+/dev/null, its exit status that of main. Nothing is shared between autopilots after the
+fork: they talk to the world only over their sockets, as before.
+
+`AutopilotProcess` gives the launcher what it used from `subprocess.Popen` (pid, poll,
+wait, kill, terminate), so the world's fault injection and the shutdown are unchanged.
+The fork server's own CPU (the one import) is reported with the autopilots' by the
+launcher (`server_pid`), so no CPU goes unaccounted.
+
+`spawn(argv, log_path, direct=True)` starts `python -m autopilot.main` with subprocess
+instead, for a run that wants nothing pre-forked.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+#: The module every autopilot runs; preloaded by the fork server.
+AUTOPILOT_MODULE = "autopilot.main"
+_context = multiprocessing.get_context("forkserver")
+_context.set_forkserver_preload([AUTOPILOT_MODULE])
+
+
+def _run_autopilot(argv: Sequence[str], log_path: str) -> None:
+    """In the forked child: the command line's stdin, stdout and stderr, then main."""
+    log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    null_fd = os.open(os.devnull, os.O_RDONLY)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.dup2(null_fd, 0)
+    os.dup2(log_fd, 1)
+    os.dup2(log_fd, 2)
+    os.close(log_fd)
+    os.close(null_fd)
+    from autopilot.main import main  # already imported by the fork server
+
+    sys.argv = ["python -m " + AUTOPILOT_MODULE, *argv]
+    code = main(list(argv))
+    sys.stdout.flush()
+    sys.stderr.flush()
+    sys.exit(code)
+
+
+class AutopilotProcess:
+    """One forked autopilot, with the part of subprocess.Popen's interface the fleet uses."""
+
+    def __init__(self, argv: Sequence[str], log_path: Path) -> None:
+        self.args = [AUTOPILOT_MODULE, *argv]
+        self._process = _context.Process(target=_run_autopilot, args=(list(argv), str(log_path)),
+                                         name=f"autopilot {' '.join(argv[:2])}", daemon=False)
+        self._process.start()
+        self.pid: int = self._process.pid
+
+    @property
+    def returncode(self) -> int | None:
+        return self._process.exitcode
+
+    def poll(self) -> int | None:
+        return self._process.exitcode
+
+    def wait(self, timeout: float | None = None) -> int:
+        self._process.join(timeout)
+        if self._process.exitcode is None:
+            raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+        return self._process.exitcode
+
+    def kill(self) -> None:
+        if self._process.exitcode is None:
+            self._process.kill()
+
+    def terminate(self) -> None:
+        if self._process.exitcode is None:
+            self._process.terminate()
+
+
+def server_pid() -> int | None:
+    """The fork server's pid, once it runs (its CPU is the autopilots' shared import)."""
+    from multiprocessing import forkserver
+
+    pid = getattr(forkserver._forkserver, "_forkserver_pid", None)  # no public accessor
+    return pid if isinstance(pid, int) else None
+
+
+def spawn(argv: Sequence[str], log_path: Path, direct: bool = False) -> AutopilotProcess | subprocess.Popen:
+    """Start one autopilot with ``argv`` (autopilot.main's arguments), its output to log_path."""
+    if not direct:
+        return AutopilotProcess(argv, log_path)
+    with open(log_path, "w") as log:
+        return subprocess.Popen([sys.executable, "-m", AUTOPILOT_MODULE, *argv], stdout=log,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
