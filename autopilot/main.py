@@ -94,7 +94,8 @@ def task_table(v: Vehicle, ground: GroundLink | None) -> list[Task]:
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m autopilot.main", description=__doc__.split("\n")[0])
     ap.add_argument("--vehicle-id", type=int, required=True, help="vehicle id = MAVLink system id (1..255)")
-    ap.add_argument("--lockstep", required=True, help="HOST:PORT of the SITL world's lockstep server")
+    ap.add_argument("--lockstep", required=True,
+                    help="the SITL world's lockstep server: HOST:PORT (TCP) or unix:@NAME (abstract Unix socket)")
     ap.add_argument("--can-interface", default="udp_loopback",
                     help="python-can interface (udp_loopback, socketcan, ...)")
     ap.add_argument("--can-channel", required=True, help="python-can channel (udp_loopback: the bus port)")
@@ -215,8 +216,14 @@ def main(argv: list[str] | None = None) -> int:
     scheduler = Scheduler(task_table(vehicle, ground))
     tick_period_us = round(US_PER_S / params["SCHED_LOOP_HZ"])
 
-    host, _, port = args.lockstep.rpartition(":")
-    client = LockstepClient(host, int(port))
+    try:
+        client = LockstepClient(args.lockstep)
+    except (ValueError, OSError) as exc:
+        print(f"autopilot {args.vehicle_id}: lockstep {args.lockstep}: {exc}", file=sys.stderr)
+        bus.shutdown()
+        if ground is not None:
+            ground.close()
+        return 2
     client.hello(args.vehicle_id, can_port.sender_id, tick_period_us)
     try:
         while (tick := client.next_tick()) is not None:

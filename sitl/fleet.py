@@ -53,6 +53,7 @@ from autopilot.mission.waypoints import mission_from_items
 from autopilot.optical_config import ALIGN_MODES
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
+from messages import lockstep_address
 from messages.angles import wrap_angle_rad
 from messages.geodesy import GeodeticOrigin
 from messages.ports import LOOPBACK_HOST, can_port, mavlink_port
@@ -116,11 +117,11 @@ def initial_states(scenario: Scenario, paths: list[ReferencePath]) -> np.ndarray
     return states
 
 
-def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep_port: int, out_dir: FsPath,
+def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir: FsPath,
                     mission: FsPath | None) -> autopilot_process.AutopilotProcess | subprocess.Popen:
     cmd = [
         "--vehicle-id", str(vehicle_id),
-        "--lockstep", f"{LOOPBACK_HOST}:{lockstep_port}",
+        "--lockstep", lockstep,
         "--can-interface", CAN_INTERFACE,
         "--can-channel", str(can_port(vehicle_id, scenario.can_port_base)),
         "--params", str(out_dir / "params" / f"vehicle_{vehicle_id}.param"),
@@ -190,9 +191,12 @@ class Fleet:
                            acoustic_log_path=self.out_dir / "acoustic.csv",
                            optical_log_path=self.out_dir / "optical.csv")
         self.acoustic = self.world.acoustic
-        self.server = socket.create_server((LOOPBACK_HOST, 0))
-        port = self.server.getsockname()[1]
-        self.say(f"fleet: world lockstep server on tcp {LOOPBACK_HOST}:{port}, physics {sc.physics_rate_hz:g} Hz, "
+        if lockstep_address.unix_supported():
+            self.server, lockstep = lockstep_address.listen_unix()
+        else:
+            self.server = socket.create_server((LOOPBACK_HOST, 0))
+            lockstep = f"{LOOPBACK_HOST}:{self.server.getsockname()[1]}"
+        self.say(f"fleet: world lockstep server on {lockstep}, physics {sc.physics_rate_hz:g} Hz, "
                  f"speed-up {'max' if sc.speedup is None else f'{sc.speedup:g}x'}")
         for vid in range(1, sc.vehicles + 1):
             planned = self.out_dir / "missions" / f"vehicle_{vid}.waypoints"
@@ -203,7 +207,7 @@ class Fleet:
             else:
                 mission, how = None, f"{planned} over MAVLink"
                 self.uploads[vid] = planned
-            self.processes[vid] = spawn_autopilot(vid, sc, port, self.out_dir, mission)
+            self.processes[vid] = spawn_autopilot(vid, sc, lockstep, self.out_dir, mission)
             self.say(f"fleet: vehicle {vid}: autopilot pid {self.processes[vid].pid}, "
                      f"MAVLink udp {LOOPBACK_HOST}:{mavlink_port(vid, sc.mavlink_port_base)}, "
                      f"CAN udp {LOOPBACK_HOST}:{can_port(vid, sc.can_port_base)}, mission {how}")

@@ -9,16 +9,16 @@ drivers.
 
 from __future__ import annotations
 
-import socket
-
 from messages import lockstep as ls
+from messages import lockstep_address
 
 CONNECT_TIMEOUT_S = 10.0
 
 
 class LockstepClient:
-    def __init__(self, host: str, port: int) -> None:
-        sock = socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S)
+    def __init__(self, address: str) -> None:
+        """``address``: HOST:PORT or unix:NAME (messages.lockstep_address)."""
+        sock = lockstep_address.connect(address, CONNECT_TIMEOUT_S)
         sock.settimeout(None)  # the world decides the pace; we wait for it as long as it lives
         self.link = ls.FramedSocket(sock)
 

@@ -73,7 +73,9 @@ class AcousticNetwork:
             return
         for modem in self.modems:
             modem.step(t_us, positions_ne_m)
-        deliveries = self.medium.advance(t_us, positions_ne_m)
+        # Geometry is frozen when a frame starts (the modems hand the medium their positions
+        # then), so deciding receptions needs only the time.
+        deliveries = self.medium.advance(t_us)
         if not deliveries:
             return
         route_deliveries(deliveries, self.modems)
