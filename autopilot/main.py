@@ -182,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
     transfer_log = open(args.transfer_log, "w", newline="") if args.transfer_log is not None else None
     bulk = None
-    if args.fs_root is not None:
+    if args.fs_root is not None and params.get_int("OPT_ENABLE"):
         try:
             bulk = BulkTransfer(params, OpticalLink(args.vehicle_id), args.fs_root,
                                 partner=lambda: vehicle.alignment.partner_id, transfer_log=transfer_log)

@@ -137,6 +137,10 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("ETC_EPS0_M2", "m2", 0.25, 1e-6, 1e4,
       "State trigger (eq. 15): floor eps0 of the threshold on |e|^2, as squared along-path error"),
     # --- optical beam alignment on the modem's pan axis (paper section 4) ----------
+    P("OPT_ENABLE", "", 1, 0, 1,
+      "1: the vehicle carries the optical modem on its pan axis; 0: it has none, and the beam alignment, "
+      "pan axis and bulk-transfer subsystems are not built (their tasks would find no hardware)",
+      integer=True, reboot_required=True),
     P("OPT_PAN_RATE_HZ", "Hz", 10, 1, 50, "Rate of the beam alignment law and of the pan axis actuator command"),
     P("OPT_ALIGN_MODE", "", 1, 0, 1,
       "Beam alignment law: 0 rough (eqs. 16-20, the partner's estimated position only), 1 refined "

@@ -10,6 +10,7 @@ Subsystems, in the order their hooks run (each tick's input, then their task row
     esc           ESC command and monitor tasks
     alignment     the optical head's partner and beam angle (rough, refined); alignment task
     pan           the optical head's pan servo on the CAN bus; pan command task
+                  (these two only with OPT_ENABLE = 1: a vehicle with the optical head)
 
 and then any further subsystems given (a modem, an actuator on the CAN bus attached to the
 same `can` port, ...), in the order given: their rows follow the others in the task table;
@@ -112,15 +113,24 @@ class Vehicle:
         self.coordination = Coordination(params, acoustic, self.mission, coop_log)
         self.guidance = GuidanceControl(params, self.navigation, self.mission, self.coordination)
         self.esc = EscOutput(params, self.esc_link, self.guidance)
-        self.pan_link = PanLink(can.bus, params.get_int("CAN_NODE_ID"))
-        can.attach(self.pan_link)
-        self.alignment = BeamAlignment(params, self.navigation, self.mission, self.coordination, self._outbox,
-                                       fs_root, origin)
-        self.pan = PanAxis(params, self.pan_link, self.alignment)
-        self.alignment.pan = self.pan
+        # The optical head's subsystems exist only on a vehicle that carries one (OPT_ENABLE).
+        self.pan_link: PanLink | None = None
+        self.alignment: BeamAlignment | None = None
+        self.pan: PanAxis | None = None
+        optical: tuple[Subsystem, ...] = ()
+        if params.get_int("OPT_ENABLE"):
+            self.pan_link = PanLink(can.bus, params.get_int("CAN_NODE_ID"))
+            can.attach(self.pan_link)
+            self.alignment = BeamAlignment(params, self.navigation, self.mission, self.coordination,
+                                           self._outbox, fs_root, origin)
+            self.pan = PanAxis(params, self.pan_link, self.alignment)
+            self.alignment.pan = self.pan
+            optical = (self.alignment, self.pan)
+        elif bulk is not None:
+            raise ValueError("bulk transfers need the optical modem (OPT_ENABLE = 1)")
         self.subsystems: tuple[Subsystem, ...] = (
             self.can, self.navigation, self.mission, self.guidance, self.coordination, self.esc,
-            self.alignment, self.pan, *extra_subsystems, *((bulk,) if bulk is not None else ()))
+            *optical, *extra_subsystems, *((bulk,) if bulk is not None else ()))
         self.bulk = bulk
 
     # ------------------------------------------------------------ each tick
@@ -150,7 +160,8 @@ class Vehicle:
         if self._status is None:
             self._status = VehicleStatus(
                 self.mission.status(), self.navigation.status(), self.guidance.status(),
-                self.coordination.status(), self.esc.status(), self.alignment.status(),
+                self.coordination.status(), self.esc.status(),
+                self.alignment.status() if self.alignment is not None else OpticalHeadStatus(),
                 bulk=self.bulk.status() if self.bulk is not None else BulkStatus())
         return self._status
 

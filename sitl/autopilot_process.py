@@ -13,7 +13,7 @@ fork: they talk to the world only over their sockets, as before.
 `AutopilotProcess` gives the launcher what it used from `subprocess.Popen` (pid, poll,
 wait, kill, terminate), so the world's fault injection and the shutdown are unchanged.
 The fork server's own CPU (the one import) is reported with the autopilots' by the
-launcher (`server_pid`), so no CPU goes unaccounted.
+launcher (`server_pid`), so no CPU goes unaccounted; `stop_server` ends it with the run.
 
 `spawn(argv, log_path, direct=True)` starts `python -m autopilot.main` with subprocess
 instead, for a run that wants nothing pre-forked.
@@ -92,6 +92,18 @@ def server_pid() -> int | None:
 
     pid = getattr(forkserver._forkserver, "_forkserver_pid", None)  # no public accessor
     return pid if isinstance(pid, int) else None
+
+
+def stop_server() -> None:
+    """Stop the fork server once its autopilots have ended, and reap it, so that the launcher
+    leaves no process behind and whoever times the launcher (``time``, rusage) sees the
+    autopilots' CPU: the server reaps them, the launcher reaps the server. The next spawn
+    starts a new one."""
+    from multiprocessing import forkserver
+
+    stop = getattr(forkserver._forkserver, "_stop", None)  # no public API to stop it
+    if stop is not None:
+        stop()
 
 
 def spawn(argv: Sequence[str], log_path: Path, direct: bool = False) -> AutopilotProcess | subprocess.Popen:

@@ -147,6 +147,8 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir:
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
     cmd += ["--set", f"OPT_ALIGN_MODE={ALIGN_MODES[scenario.align]}"]
+    # A vehicle of a scenario without the optical link has no optical head to drive.
+    cmd += ["--set", f"OPT_ENABLE={int(scenario.optical.enabled)}"]
     return autopilot_process.spawn(cmd, out_dir / f"vehicle_{vehicle_id}_autopilot.log")
 
 
@@ -337,6 +339,8 @@ class Fleet:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+        if self.processes:
+            autopilot_process.stop_server()
         if self.run_log is not None:
             self.run_log.close()
         for b in self.buses:

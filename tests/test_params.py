@@ -53,7 +53,7 @@ def test_corrupt_values_in_file_fall_back_to_defaults(tmp_path):
 # Parameters read once at start: the task table's rates, the identities on MAVLink and CAN,
 # and what the autopilot does at boot. Any parameter read only at start belongs here.
 READ_ONLY_AT_START = {"SYSID_THISMAV", "SCHED_LOOP_HZ", "CTRL_RATE_HZ", "ESC_CMD_RATE_HZ", "ESC_MON_RATE_HZ",
-                      "CAN_NODE_ID", "ETC_CHECK_HZ", "MIS_AUTOSTART"}
+                      "CAN_NODE_ID", "ETC_CHECK_HZ", "MIS_AUTOSTART", "OPT_ENABLE"}
 
 
 def test_parameters_read_only_at_start_are_declared_reboot_required():

@@ -89,6 +89,19 @@ def test_without_a_ground_link_only_the_vehicle_tasks_run(buses):
     assert [t.name for t in rig.scheduler.tasks] == [name for name, _ in VEHICLE_TASKS]
 
 
+def test_a_vehicle_without_the_optical_head_builds_none_of_its_subsystems(buses):
+    rig = VehicleRig(*buses, overrides={"OPT_ENABLE": 0})
+    optical_rows = {"alignment", "pan_command"}
+    names = [t.name for t in rig.scheduler.tasks]
+    assert names[:len(VEHICLE_TASKS) - len(optical_rows)] == \
+        [name for name, _ in VEHICLE_TASKS if name not in optical_rows]
+    assert not optical_rows & set(names)
+    v = rig.vehicle
+    assert v.alignment is None and v.pan is None and v.pan_link is None
+    assert v.status().optical == rig.vehicle.status().optical.__class__()  # the "no head" default
+    assert "tlm_medusa_optical_status" in names  # the ground still sees that there is no link
+
+
 class CountingSubsystem:
     """A subsystem from outside the vehicle (an optical modem, say): one task, both hooks."""
 
