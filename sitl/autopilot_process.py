@@ -95,15 +95,17 @@ def server_pid() -> int | None:
 
 
 def stop_server() -> None:
-    """Stop the fork server once its autopilots have ended, and reap it, so that the launcher
-    leaves no process behind and whoever times the launcher (``time``, rusage) sees the
-    autopilots' CPU: the server reaps them, the launcher reaps the server. The next spawn
-    starts a new one."""
-    from multiprocessing import forkserver
+    """Stop the fork server (and the resource tracker it starts) once its autopilots have
+    ended, and reap both, so that the launcher leaves no process behind and whoever times it
+    (``time``, rusage) sees the autopilots' CPU: the server reaps them, the launcher reaps
+    the server. The next spawn starts a new one."""
+    from multiprocessing import forkserver, resource_tracker
 
-    stop = getattr(forkserver._forkserver, "_stop", None)  # no public API to stop it
-    if stop is not None:
-        stop()
+    # Neither has a public stop; both are restarted by the next spawn.
+    for server in (forkserver._forkserver, resource_tracker._resource_tracker):
+        stop = getattr(server, "_stop", None)
+        if stop is not None:
+            stop()
 
 
 def spawn(argv: Sequence[str], log_path: Path, direct: bool = False) -> AutopilotProcess | subprocess.Popen:
