@@ -13,15 +13,19 @@ Parameters: ``timeout_s`` of every protocol call is the budget of ONE protocol s
         STATUSTEXT it sent.
 
 This is a ground tool: it waits on the wall clock (time.monotonic, through
-:func:`monotonic_s`, which tests may replace with a clock of their own).
+:func:`monotonic_s`, which tests may replace with a clock of their own). A thread may run
+on a clock of its own instead (:func:`thread_clock`): the SITL launcher's ground station
+measures its waits in simulated time that way, while other threads keep the wall clock.
 """
 
 from __future__ import annotations
 
 import math
 import struct
+import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN, load
@@ -49,9 +53,32 @@ class GcsError(Exception):
     """A vehicle did not answer, refused something, or the request cannot be sent."""
 
 
+#: The clock a thread installed with thread_clock (an attribute ``clock``), if any.
+_thread_state = threading.local()
+
+
 def monotonic_s() -> float:
-    """The clock every wait of the client is measured on, s."""
-    return time.monotonic()
+    """The clock every wait of the client is measured on, s: this thread's own clock if it
+    installed one (:func:`thread_clock`), else the wall clock."""
+    clock = getattr(_thread_state, "clock", None)
+    return clock() if clock is not None else time.monotonic()
+
+
+def thread_clock_s() -> Callable[[], float] | None:
+    """The clock this thread installed with :func:`thread_clock`, or None."""
+    return getattr(_thread_state, "clock", None)
+
+
+@contextmanager
+def thread_clock(clock: Callable[[], float]) -> Iterator[None]:
+    """Within the block, this thread's client waits (and mavftp's timers, see
+    gcs_tools.client.ftp) read ``clock`` (seconds) instead of the wall clock."""
+    previous = getattr(_thread_state, "clock", None)
+    _thread_state.clock = clock
+    try:
+        yield
+    finally:
+        _thread_state.clock = previous
 
 
 def enum_name(enum: str, value: int) -> str:

@@ -14,19 +14,39 @@ Parameters: ``timeout_s``, the budget of one protocol step: mavftp resends a req
         take timeout_s plus its size at MIN_TRANSFER_RATE_B_S.
 
 Paths on the vehicle are root-relative ("/" is the root).  This is a ground tool: mavftp
-waits on the wall clock.
+waits on the wall clock, except in a thread that installed a clock of its own with
+gcs_tools.client.core.thread_clock: mavftp reads ``time.time()`` for every retry and idle
+decision, so its module's ``time`` is replaced by :class:`_ThreadClockTime`, which answers
+that thread's clock and is the time module itself everywhere else.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 from pymavlink import mavftp
 
-from gcs_tools.client.core import RESEND_RETRIES, TARGET_COMPONENT, GcsError
+from gcs_tools.client.core import RESEND_RETRIES, TARGET_COMPONENT, GcsError, thread_clock_s
+
+
+class _ThreadClockTime:
+    """The ``time`` module as mavftp sees it: ``time()`` is the calling thread's own clock
+    when it installed one (core.thread_clock), the wall clock otherwise; the rest is time's."""
+
+    @staticmethod
+    def time() -> float:
+        clock = thread_clock_s()
+        return clock() if clock is not None else time.time()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(time, name)
+
+
+mavftp.time = _ThreadClockTime()
 
 #: MAVFTP's constructor waits this long (its default) for the ResetSessions answer, and
 #: insists that the idle detection be shorter.
