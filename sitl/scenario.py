@@ -25,6 +25,7 @@ from sitl.devices.acoustic_modem import ModemParams
 from sitl.devices.esc import EscParams
 from sitl.devices.nav_sensors import NavSensorParams
 from sitl.devices.pan_servo import PanServoParams
+from sitl.formation_fit import fit_formation
 from sitl.optical.spec import OpticalSpec
 
 DEFAULT_SCENARIO = Path(__file__).with_name("scenarios") / "demo.toml"
@@ -83,9 +84,13 @@ class Scenario:
     # How missions reach the vehicles: "mavlink" (the launcher uploads them as a ground
     # station, arms and sends the cooperative start) or "file" (given at boot, autostarted).
     mission_upload: str = "mavlink"
-    coop_start_s: float = 20.0       # simulated time of the cooperative start (mavlink upload)
-    setup_speedup: float = 10.0      # pace of the world while the ground station sets up the fleet
-    setup_timeout_s: float = 10.0    # wall seconds a ground-station step may take
+    # Simulated time of the cooperative start (mavlink upload): a hard time when the user sets
+    # it (coop_start_fixed, set by load_scenario when a scenario file gives coop_start_s);
+    # otherwise the earliest start, and the start follows the setup (sitl.ground_setup).
+    coop_start_s: float = 20.0
+    coop_start_fixed: bool = False
+    setup_speedup: float = 10.0      # at most this pace of the world while the ground station sets up
+    setup_timeout_s: float = 10.0    # simulated seconds a ground-station step may take
     mavlink_port_base: int = MAVLINK_PORT_BASE  # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
     gcs_port: int = GCS_PORT         # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
     signing_key_hex: str = ""        # 64 hex digits: every vehicle signs and requires signed writes
@@ -197,6 +202,8 @@ class Scenario:
             raise ValueError(f"mission_upload must be 'mavlink' or 'file', got {self.mission_upload!r}")
         if not (self.coop_start_s >= 0 and math.isfinite(self.coop_start_s)):
             raise ValueError("coop_start_s must be a finite time >= 0 s")
+        if not isinstance(self.coop_start_fixed, bool):
+            raise ValueError(f"coop_start_fixed must be true or false, got {self.coop_start_fixed!r}")
         if not (self.setup_speedup > 0 and math.isfinite(self.setup_speedup)):
             raise ValueError("setup_speedup must be a positive factor")
         if not self.setup_timeout_s > 0:
@@ -247,11 +254,18 @@ def _build(cls, table: dict[str, Any], where: str):
 
 
 def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
-    """Defaults <- demo.toml <- the user's file <- overrides (e.g. from the command line)."""
+    """Defaults <- demo.toml <- the user's file <- overrides (e.g. from the command line).
+
+    The formation geometry the user left to the defaults is then fitted to the fleet size
+    (sitl.formation_fit); what the user's file or the overrides set is kept as given."""
     data: dict[str, Any] = {}
+    explicit: set[str] = {k for k, v in overrides.items() if v is not None}
     for p in [DEFAULT_SCENARIO] + ([path] if path is not None and Path(path) != DEFAULT_SCENARIO else []):
         with open(p, "rb") as fh:
-            _merge(data, tomllib.load(fh))
+            table = tomllib.load(fh)
+        if p != DEFAULT_SCENARIO:
+            explicit |= _key_names(table)
+        _merge(data, table)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in _NESTED:
@@ -268,7 +282,19 @@ def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
             kwargs[key] = value
     scenario = _build(Scenario, kwargs, "scenario")
     scenario = replace(scenario, **{k: v for k, v in overrides.items() if v is not None})
-    return scenario.validate()
+    if "coop_start_s" in explicit:
+        scenario = replace(scenario, coop_start_fixed=True)
+    return fit_formation(scenario, explicit).validate()
+
+
+def _key_names(table: dict[str, Any]) -> set[str]:
+    """The keys a TOML table sets, a nested table's as "table.key" (and the table's own name)."""
+    names = set()
+    for key, value in table.items():
+        names.add(key)
+        if isinstance(value, dict):
+            names |= {f"{key}.{sub}" for sub in value}
+    return names
 
 
 def parse_speedup(value: Any) -> float | None:
