@@ -56,7 +56,6 @@ from messages import lockstep as ls
 from messages.angles import wrap_angle_rad
 from messages.geodesy import GeodeticOrigin
 from messages.ports import LOOPBACK_HOST, can_port, mavlink_port
-from messages.units import US_PER_S
 from messages.wpl import read_wpl
 from sitl.acoustic.network import AcousticNetwork
 from sitl.dynamics import medusa
@@ -71,6 +70,9 @@ from sitl.world import AutopilotEndpoint, World
 
 CAN_INTERFACE = "udp_loopback"
 HELLO_TIMEOUT_S = 30.0
+#: ... plus this much wall time per vehicle: every autopilot imports its libraries (about 1 s
+#: of CPU each) at once, so 30 of them on 2 busy cores take longer than HELLO_TIMEOUT_S alone.
+HELLO_TIMEOUT_PER_VEHICLE_S = 2.0
 SHUTDOWN_TIMEOUT_S = 5.0
 
 
@@ -169,6 +171,7 @@ class Fleet:
         self.process_metrics = ProcessMetrics()
         self.display: ProgressDisplay | None = None
         self._run_started_s = 0.0
+        self.coop_start_s: float | None = None  # the cooperative start the ground setup sent
 
     def say(self, text: str) -> None:
         if self.quiet:
@@ -218,14 +221,15 @@ class Fleet:
 
     def _accept_autopilots(self) -> None:
         assert self.server is not None and self.world is not None
-        self.server.settimeout(HELLO_TIMEOUT_S)
+        timeout_s = HELLO_TIMEOUT_S + HELLO_TIMEOUT_PER_VEHICLE_S * len(self.processes)
+        self.server.settimeout(timeout_s)
         pending = set(self.processes)
         while pending:
             try:
                 conn, _ = self.server.accept()
             except TimeoutError:
                 dead = {v: p.poll() for v, p in self.processes.items() if p.poll() is not None}
-                raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {HELLO_TIMEOUT_S} s; "
+                raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {timeout_s:g} s; "
                                    f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log") from None
             link = ls.FramedSocket(conn)
             conn.settimeout(self.scenario.lockstep_timeout_s)
@@ -258,7 +262,8 @@ class Fleet:
             self._measure_processes()
 
     def _ground_setup(self) -> None:
-        """Step the world at the setup pace while the ground station uploads and starts."""
+        """The ground station uploads, verifies, arms and starts every vehicle, in lockstep
+        with the world (sitl.ground_setup); sets the cooperative start time."""
         assert self.world is not None
         sc = self.scenario
         world = self.world
@@ -268,20 +273,12 @@ class Fleet:
                  if sc.optical.enabled else {})
         setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)), files)
         world.pacer = Pacer(sc.setup_speedup)
-        setup.start()
-        start_us = round(sc.coop_start_s * US_PER_S)
-        while not setup.done.is_set():
-            if world.t_us >= start_us:
-                # The vehicles answer only while the world runs, so waiting longer is no use.
-                raise RuntimeError(f"ground setup was not finished at the cooperative start "
-                                   f"(t={sc.coop_start_s:g} s); raise coop_start_s or setup_speedup")
-            world.step()
-        setup.join()
-        if setup.error is not None:
-            raise RuntimeError(f"ground setup failed: {setup.error}")
+        try:
+            self.coop_start_s = setup.run(world)
+        finally:
+            world.pacer = Pacer(sc.speedup)
         for line in setup.log:
             self.say(f"fleet: ground station: {line}")
-        world.pacer = Pacer(sc.speedup)
 
     def _progress(self, world: World) -> None:
         if self.display is None:
@@ -313,7 +310,7 @@ class Fleet:
         """The run's report (see sitl.fleet_report)."""
         assert self.world is not None and self.run_log is not None and self.acoustic is not None
         return build_report(self.scenario, self.world, self.run_log, self.paths, self.acoustic,
-                            self.wall_time_s, self.process_metrics)
+                            self.wall_time_s, self.process_metrics, self.coop_start_s)
 
     def close(self) -> None:
         if self.world is not None:

@@ -9,7 +9,8 @@ Writes: ``report.json`` in the run folder (:func:`write_report`); :func:`summary
 Parameters: none of its own; the scenario's seed, speed-up and comms are copied in.
 
 report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
-peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, fleet
+peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, coop_start_s
+(the cooperative start the ground station sent; null when it sent none), fleet
 (coordination summary; separation: min_separation_m with min_separation_t_s and
 min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_m_s}, from
 sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
@@ -80,7 +81,8 @@ def measure_processes(world_pid: int, autopilot_pids: Sequence[int]) -> ProcessM
 
 
 def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Sequence[ReferencePath],
-                 acoustic: AcousticNetwork, wall_time_s: float, processes: ProcessMetrics) -> dict[str, Any]:
+                 acoustic: AcousticNetwork, wall_time_s: float, processes: ProcessMetrics,
+                 coop_start_s: float | None = None) -> dict[str, Any]:
     """The report of one run, as report.json holds it."""
     w = world
     vehicles = {}
@@ -114,6 +116,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "peak_rss_mb": processes.peak_rss_mb,
         "cpu_time_s": processes.cpu_time_s,
         "comms": scenario.comms,
+        "coop_start_s": coop_start_s,
         "fleet": {**run_log.coordination.summary(), **w.separation.summary()},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),

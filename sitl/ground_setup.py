@@ -1,17 +1,23 @@
 """The launcher's ground station: puts each vehicle's mission on board over MAVLink and starts the fleet.
 
 It does what an operator does with `python -m gcs_tools.mission` (and uses the same client
-code): for every vehicle, upload its QGC WPL mission and verify it by downloading it back,
-arm it; then put each vehicle's files on board over MAVLink FTP (with the optical link on:
-its optical plan and its optical partners' missions, see :func:`optical_uploads`); then send
-MAV_CMD_MEDUSA_COOP_START with the scenario's common start time to all.
-It runs in a thread of the launcher while the world steps at `setup_speedup`; the vehicles
-answer during their lockstep ticks, so the world must keep running meanwhile.
+code), for every vehicle at once, one ground-station job per vehicle: upload its QGC WPL
+mission and verify it by downloading it back, arm it, put its files on board over MAVLink
+FTP (with the optical link on: its optical plan and its optical partners' missions, see
+:func:`optical_uploads`). When every vehicle is ready, MAV_CMD_MEDUSA_COOP_START with the
+common start time goes to all, again at once.
 
-The start time is a fixed simulated time from the scenario (`coop_start_s`), not "now + a
-margin": the vehicles sit still until then whatever the setup's wall-clock timing was, so
-a run stays the same run for the same seed. If the setup is not done by then, the fleet
-stops with an error saying so.
+The jobs run in lockstep with the world (sitl.ground_lockstep): simulated time passes only
+while they wait for the vehicles, and their timeouts are simulated seconds, so the setup ends
+at the same simulated time in every run of a scenario, however fast the machine is.
+
+The start time (:func:`cooperative_start_s`):
+- the scenario's `coop_start_s`, when the user set it (a scenario file, or `coop_start_fixed
+  = true`): a hard time; the fleet stops with an error if the setup is not done by then;
+- otherwise the setup sets it: the first multiple of COOP_START_GRID_S at least
+  COOP_START_LEAD_S after every vehicle was ready, and never before `coop_start_s` (20 s by
+  default, so a small fleet starts when it always did). Everything it depends on is
+  simulated time, so the same seed gives the same start and the same run.
 
 Optical uploads (the scenario's ``[optical_plan]``, else the rule of messages.optical_plan's
 default_plan): vehicle i gets
@@ -26,12 +32,13 @@ signing_key_hex, vehicles.
 
 from __future__ import annotations
 
-import threading
+import math
 from collections.abc import Mapping, Sequence
+from functools import partial
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
-from gcs_tools.client.command import coop_start, send_command
+from gcs_tools.client.command import coop_start_results, send_command
 from gcs_tools.client.core import GcsError, enum_name, vehicle_connection
 from gcs_tools.client.ftp import VehicleFtp
 from gcs_tools.client.mission import upload_mission, verify_mission
@@ -40,8 +47,11 @@ from messages.dialect import load
 from messages.optical_plan import PlanEntry, default_plan, write_optical_plan
 from messages.ports import LOOPBACK_HOST
 from messages.signing_key import signing_key_from_hex
+from messages.units import US_PER_S
 from messages.wpl import MissionItem, read_wpl
+from sitl.ground_lockstep import GroundLockstep, JobResult
 from sitl.scenario import Scenario
+from sitl.world import World
 
 mav = load()
 #: param1 of MAV_CMD_COMPONENT_ARM_DISARM: 1 arms.
@@ -51,6 +61,11 @@ REMOTE_OPTICAL_PLAN = "/upload/optical_plan.txt"
 REMOTE_PATHS_DIR = "/upload/paths"
 #: The first mission item is home, not a point of the path.
 HOME_ITEMS = 1
+#: A start the setup chooses falls on this grid of simulated time, s (round numbers in logs).
+COOP_START_GRID_S = 5.0
+#: ... and at least this long after every vehicle was ready, s: the start command's round trip
+#: (a tick or two per vehicle, all at once) with room for a resend (setup_timeout_s / 6).
+COOP_START_LEAD_S = 2.0
 
 
 class FileUpload(NamedTuple):
@@ -88,53 +103,95 @@ def optical_uploads(n_vehicles: int, mission_files: Mapping[int, Path], plans_di
     return uploads
 
 
+def cooperative_start_s(ready_s: float, earliest_s: float) -> float:
+    """The start the setup chooses: the first COOP_START_GRID_S multiple at least
+    COOP_START_LEAD_S after ``ready_s`` (every vehicle ready), not before ``earliest_s``; s."""
+    grid_s = math.ceil((ready_s + COOP_START_LEAD_S) / COOP_START_GRID_S) * COOP_START_GRID_S
+    return max(float(earliest_s), grid_s)
+
+
 class GroundSetup:
+    """The launcher's ground station (module docstring); :meth:`run` steps the world."""
+
     def __init__(self, scenario: Scenario, mission_files: dict[int, Path], formation_speed_per_s: float,
                  file_uploads: Mapping[int, Sequence[FileUpload]] | None = None) -> None:
         self.scenario = scenario
         self.formation_speed_per_s = formation_speed_per_s
         self.mission_files = mission_files
         self.file_uploads = dict(file_uploads or {})
-        self.error: str | None = None
-        self.done = threading.Event()
         self.log: list[str] = []
-        self._thread = threading.Thread(target=self._run, name="ground-setup", daemon=True)
+        self.ready_s: float | None = None      # every vehicle uploaded, verified, armed, files on board
+        self.start_s: float | None = None
+        self._conns: dict[int, Any] = {}
 
-    def start(self) -> None:
-        self._thread.start()
-
-    def join(self) -> None:
-        self._thread.join()
-
-    def _run(self) -> None:
+    def run(self, world: World) -> float:
+        """Set up every vehicle, then start them all; the start time (s). RuntimeError if a
+        vehicle fails or the hard start time comes first."""
         sc = self.scenario
-        timeout_s = sc.setup_timeout_s
-        conns = {}
+        lockstep = GroundLockstep(world, sc.lockstep_timeout_s)
+        fixed_us = round(sc.coop_start_s * US_PER_S) if sc.coop_start_fixed else None
+        late = (f"ground setup was not finished at the cooperative start (t={sc.coop_start_s:g} s, "
+                f"coop_start_s); raise it, or leave it out and the start follows the setup")
         try:
             key = signing_key_from_hex(sc.signing_key_hex) if sc.signing_key_hex else None
-            for vid, path in sorted(self.mission_files.items()):
-                conn = vehicle_connection(vid, LOOPBACK_HOST, sc.mavlink_port_base, signing_key=key)
-                conns[vid] = conn
-                items = read_wpl(path)
-                upload_mission(conn, vid, items, timeout_s)
-                verify_mission(conn, vid, items, timeout_s)
-                result = send_command(conn, vid, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], timeout_s)
-                if result != mav.MAV_RESULT_ACCEPTED:
-                    raise GcsError(f"vehicle {vid} refused to arm: {enum_name('MAV_RESULT', result)}")
-                self.log.append(f"vehicle {vid}: mission of {len(items)} items uploaded and verified, armed")
-            for vid, files in sorted(self.file_uploads.items()):
-                ftp = VehicleFtp(conns[vid], vid, timeout_s)
-                for f in files:
-                    size = ftp.put(f.local, f.remote)
-                    self.log.append(f"vehicle {vid}: {f.local.name} put as {f.remote} ({size} bytes) over MAVLink FTP")
-            comms = parse_comms(sc.comms)
-            coop_start(conns, sc.coop_start_s, formation_speed=self.formation_speed_per_s,
-                       comms_mode=comms.mode_id, periodic_rate_hz=comms.rate_hz, timeout_s=timeout_s)
-            self.log.append(f"cooperative start at t={sc.coop_start_s:g} s, u_L={self.formation_speed_per_s:.6f} 1/s, "
-                            f"comms {sc.comms}: accepted by vehicles {sorted(conns)}")
-        except (GcsError, OSError, ValueError) as exc:
-            self.error = str(exc)
+            jobs = {vid: partial(self._prepare, vid, lockstep, key) for vid in sorted(self.mission_files)}
+            self._check(lockstep.run(jobs, fixed_us, late))
+            self.ready_s = world.t_s
+            self.start_s = (sc.coop_start_s if sc.coop_start_fixed
+                            else cooperative_start_s(self.ready_s, sc.coop_start_s))
+            start_us = round(self.start_s * US_PER_S)
+            late_start = (f"the cooperative start command was not through at t={self.start_s:g} s" if fixed_us is None
+                          else late)
+            self._check(lockstep.run({vid: partial(self._start, vid) for vid in sorted(self._conns)},
+                                     start_us, late_start))
         finally:
-            for conn in conns.values():
+            for conn in self._conns.values():
                 conn.close()
-            self.done.set()
+        self.log.append(f"every vehicle ready at t={self.ready_s:.2f} s; cooperative start at t={self.start_s:g} s "
+                        f"({'coop_start_s, fixed' if sc.coop_start_fixed else 'following the setup'}), "
+                        f"u_L={self.formation_speed_per_s:.6f} 1/s, comms {sc.comms}: accepted by vehicles "
+                        f"{sorted(self._conns)}")
+        return self.start_s
+
+    def _check(self, results: Mapping[int, JobResult[list[str]]]) -> None:
+        failures = []
+        for vid, r in sorted(results.items()):
+            if r.error is not None:
+                failures.append(str(r.error) if str(r.error).startswith("vehicle ") else f"vehicle {vid}: {r.error}")
+            else:
+                self.log += r.value or []
+        if failures:
+            raise RuntimeError("ground setup failed: " + "; ".join(failures))
+
+    def _prepare(self, vid: int, lockstep: GroundLockstep, key: bytes | None) -> list[str]:
+        """Vehicle vid's mission up, verified and armed, its files on board: the log lines."""
+        sc = self.scenario
+        timeout_s = sc.setup_timeout_s
+        conn = lockstep.connection(vehicle_connection(vid, LOOPBACK_HOST, sc.mavlink_port_base, signing_key=key))
+        self._conns[vid] = conn
+        items = read_wpl(self.mission_files[vid])
+        upload_mission(conn, vid, items, timeout_s)
+        verify_mission(conn, vid, items, timeout_s)
+        result = send_command(conn, vid, mav.MAV_CMD_COMPONENT_ARM_DISARM, [ARM], timeout_s)
+        if result != mav.MAV_RESULT_ACCEPTED:
+            raise GcsError(f"vehicle {vid} refused to arm: {enum_name('MAV_RESULT', result)}")
+        log = [f"vehicle {vid}: mission of {len(items)} items uploaded and verified, armed"]
+        files = self.file_uploads.get(vid, [])
+        if files:
+            ftp = VehicleFtp(conn, vid, timeout_s)
+            for f in files:
+                size = ftp.put(f.local, f.remote)
+                log.append(f"vehicle {vid}: {f.local.name} put as {f.remote} ({size} bytes) over MAVLink FTP")
+        return log
+
+    def _start(self, vid: int) -> list[str]:
+        sc = self.scenario
+        comms = parse_comms(sc.comms)
+        result = coop_start_results({vid: self._conns[vid]}, self.start_s, formation_speed=self.formation_speed_per_s,
+                                    comms_mode=comms.mode_id, periodic_rate_hz=comms.rate_hz,
+                                    timeout_s=sc.setup_timeout_s)[vid]
+        if isinstance(result, GcsError):
+            raise result
+        if result != mav.MAV_RESULT_ACCEPTED:
+            raise GcsError(f"vehicle {vid}: MAV_CMD_MEDUSA_COOP_START: {enum_name('MAV_RESULT', result)}")
+        return []

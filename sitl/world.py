@@ -191,6 +191,10 @@ class World:
         #: set from another thread (e.g. a test or a UI) to end the run at the next step
         self.stop_requested = False
         self.ticks_sent = 0
+        #: False: every tick's DONE is read in the step that sent it (the strict order, the same
+        #: run), so that after a step no autopilot is still computing: the ground station's
+        #: lockstep (sitl.ground_lockstep) needs that
+        self.pipelined = True
 
     # ------------------------------------------------------------------ setup
     def attach(self, endpoint: AutopilotEndpoint) -> None:
@@ -243,7 +247,7 @@ class World:
             if not (ap.alive and t_us >= ap.next_tick_us):
                 continue
             self._send_tick(ap, t_us)
-            if ap.tick_period_us <= self._thruster_delay_us:
+            if self.pipelined and ap.tick_period_us <= self._thruster_delay_us:
                 # The autopilot's commands of this tick cannot act on the thrusters before
                 # the pure thruster delay has passed, so the world steps the tick's physics
                 # while the autopilot computes, and collects its answer before the next tick.
