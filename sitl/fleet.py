@@ -283,24 +283,33 @@ class Fleet:
     def _progress(self, world: World) -> None:
         if self.display is None:
             return
-        shares, down = [], 0
+        shares: list[tuple[float, int]] = []
+        down: list[int] = []
+        worst: tuple[int, float] | None = None
+        tracks = self.run_log.tracks if self.run_log is not None else []
         for vid in range(1, world.n + 1):
             ap = world.autopilots.get(vid - 1)
             if ap is None or not ap.alive:
-                down += 1
-            elif ap.belief.path_length_m:
-                shares.append(PERCENT * ap.belief.s_m / ap.belief.path_length_m)
+                down.append(vid)
+                continue
+            if ap.belief.path_length_m:
+                shares.append((PERCENT * ap.belief.s_m / ap.belief.path_length_m, vid))
+            xt_m = tracks[vid - 1].latest_cross_track_m if tracks else None
+            if xt_m is not None and (worst is None or abs(xt_m) > worst[1]):
+                worst = (vid, abs(xt_m))
         errors = self.run_log.coordination.errors_m if self.run_log is not None else []
         broadcasts = (sum(self.acoustic.status(i).sent for i in range(world.n))
                       if self.acoustic is not None else 0)
         optical = world.optical
         self.display.update(ProgressSample(
             t_s=world.t_s, wall_s=wall_clock_s() - self._run_started_s,
-            progress_min_pct=min(shares) if shares else None, progress_max_pct=max(shares) if shares else None,
-            vehicles_down=down, coordination_error_m=errors[-1] if errors else None, broadcasts=broadcasts,
+            progress_min_pct=min(shares)[0] if shares else None, progress_max_pct=max(shares)[0] if shares else None,
+            vehicles_down=len(down), coordination_error_m=errors[-1] if errors else None, broadcasts=broadcasts,
             optical_up=optical.links_up(world.t_us) if optical is not None else None,
             optical_pairs=optical.pair_count if optical is not None else 0,
-            contacts=len(world.separation.events)))
+            contacts=len(world.separation.events),
+            last_vehicle=min(shares)[1] if len(shares) > 1 else None, down_ids=tuple(down),
+            worst_cross_track=worst))
 
     def _measure_processes(self) -> None:
         live = [p.pid for p in self.processes.values() if p.poll() is None]

@@ -36,6 +36,10 @@ from sitl.scenario import Scenario
 from sitl.world import World
 
 REPORT_FILE = "report.json"
+#: Up to this many vehicles the summary has a row each; a larger fleet gets aggregates.
+SUMMARY_TABLE_MAX_VEHICLES = 10
+#: Vehicles the aggregate summary names as the worst of each measure.
+SUMMARY_WORST_VEHICLES = 3
 KIB_PER_MIB = 1024.0
 #: /proc/<pid>/stat fields after the command name: utime and stime are the 12th and 13th.
 _UTIME_FIELD, _STIME_FIELD = 11, 12
@@ -143,14 +147,46 @@ def separation_line(fleet: dict[str, Any]) -> str:
             f"({fleet['min_separation_pair']} at t={fleet['min_separation_t_s']:.1f} s)")
 
 
-def summary_table(report: dict[str, Any]) -> str:
-    """The per-vehicle table, the coordination result and the speed of the run, as text."""
+def _vehicle_table(vehicles: dict[str, Any]) -> list[str]:
+    """A row per vehicle: completion, cross-track RMS and max, progress, liveness."""
     rows = [f"{'vehicle':>7} {'complete':>8} {'cross-track RMS m':>18} {'max m':>7} {'progress m':>11} {'alive':>6}"]
-    for vid, v in sorted(report["vehicles"].items(), key=lambda kv: int(kv[0])):
+    for vid, v in sorted(vehicles.items(), key=lambda kv: int(kv[0])):
         rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
         mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
         rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} "
                     f"{v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
+    return rows
+
+
+def _fleet_lines(vehicles: dict[str, Any]) -> list[str]:
+    """The same as aggregates over the fleet, with the worst vehicles by name."""
+    by_id = sorted(vehicles.items(), key=lambda kv: int(kv[0]))
+    down = [f"v{vid}" + (f" at t={v['dropped_at_s']:.1f} s" if v.get("dropped_at_s") is not None else "")
+            for vid, v in by_id if not v["autopilot_alive"]]
+    complete = sum(1 for _, v in by_id if v["mission_complete"])
+    rows = [f"{len(by_id)} vehicles: {len(by_id) - len(down)} alive, {complete} complete "
+            f"(report.json has each vehicle)"]
+    rms = sorted(((v["cross_track_rms_m"], int(vid)) for vid, v in by_id if v["cross_track_rms_m"] is not None),
+                 key=lambda e: (-e[0], e[1]))
+    if rms:
+        median_m = sorted(e[0] for e in rms)[len(rms) // 2]
+        worst = ", ".join(f"v{vid} {m:.3f} m" for m, vid in rms[:SUMMARY_WORST_VEHICLES])
+        rows.append(f"cross-track RMS: median {median_m:.3f} m over {len(rms)} vehicles; worst: {worst}")
+    else:
+        rows.append("cross-track RMS: - (no settled straight-leg samples yet)")
+    progress = sorted((v["progress_m"], int(vid)) for vid, v in by_id)
+    least = ", ".join(f"v{vid} {m:.1f} m" for m, vid in progress[:SUMMARY_WORST_VEHICLES])
+    rows.append(f"progress: {progress[0][0]:.1f}-{progress[-1][0]:.1f} m; least: {least}")
+    if down:
+        rows.append(f"down: {', '.join(down)}")
+    return rows
+
+
+def summary_table(report: dict[str, Any]) -> str:
+    """The per-vehicle table (the fleet's aggregates and worst vehicles beyond
+    SUMMARY_TABLE_MAX_VEHICLES), the coordination result and the speed of the run, as text."""
+    vehicles = report["vehicles"]
+    rows = _vehicle_table(vehicles) if len(vehicles) <= SUMMARY_TABLE_MAX_VEHICLES else _fleet_lines(vehicles)
     fleet = report.get("fleet") or {}
     if fleet.get("converged_s") is not None:
         broadcasts = sum(v.get("broadcasts", 0) for v in report["vehicles"].values())

@@ -4,9 +4,11 @@ Reads: a :class:`ProgressSample` from the launcher at every progress step of the
 (every PROGRESS_PERIOD_S simulated). Writes: to one text stream (the launcher's stderr).
 
 - On a terminal: one tqdm bar over the simulated duration, its postfix the real-time factor,
-  mission progress (min and max over the fleet: one pair of numbers however many vehicles),
-  the coordination error, the acoustic broadcasts so far and the optical links up, led by
-  "CONTACTS n" once there has been a hull contact. tqdm
+  mission progress (min and max over the fleet: one pair of numbers however many vehicles,
+  and the vehicle furthest behind by name), the vehicles down (by name, the first
+  NAMED_VEHICLES_MAX of them), the worst cross-track now (by name), the coordination error,
+  the acoustic broadcasts so far and the optical links up, led by "CONTACTS n" once there
+  has been a hull contact. tqdm
   redraws in place at most every REFRESH_S of wall time, so a fast run costs nothing.
 - Not a terminal (CI, a pipe, a file): the same fields as a plain line every
   PLAIN_LINES_PER_RUN-th of the simulated duration, so a log gets about that many lines
@@ -35,6 +37,8 @@ PLAIN_LINES_PER_RUN = 10
 #: Least wall time between two redraws of the live bar, s.
 REFRESH_S = 0.5
 PERCENT = 100.0
+#: Vehicles named in "down ..." at most (then "+k"), so that a line stays a line.
+NAMED_VEHICLES_MAX = 3
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,9 @@ class ProgressSample:
     optical_up: int | None = None      # optical pairs with the link up now (None: no optical link)
     optical_pairs: int = 0             # optical pairs there are
     contacts: int = 0                  # hull contact events so far, whole fleet
+    last_vehicle: int | None = None    # id of the live vehicle with the least mission progress
+    down_ids: tuple[int, ...] = ()     # ids of the vehicles down
+    worst_cross_track: tuple[int, float] | None = None  # (id, truth cross-track m) largest now
 
     @property
     def real_time_factor(self) -> float | None:
@@ -64,9 +71,16 @@ class ProgressSample:
         if self.progress_min_pct is None or self.progress_max_pct is None:
             words.append("mission -")
         else:
-            words.append(f"mission {self.progress_min_pct:.1f}-{self.progress_max_pct:.1f}%")
+            last = f" (last v{self.last_vehicle})" if self.last_vehicle is not None else ""
+            words.append(f"mission {self.progress_min_pct:.1f}-{self.progress_max_pct:.1f}%{last}")
         if self.vehicles_down:
-            words.append(f"down {self.vehicles_down}")
+            named = ",".join(f"v{v}" for v in self.down_ids[:NAMED_VEHICLES_MAX])
+            more = len(self.down_ids) - NAMED_VEHICLES_MAX
+            names = f" ({named}{f' +{more}' if more > 0 else ''})" if named else ""
+            words.append(f"down {self.vehicles_down}{names}")
+        if self.worst_cross_track is not None:
+            vid, xt_m = self.worst_cross_track
+            words.append(f"worst v{vid} xt {xt_m:.2f} m")
         err = self.coordination_error_m
         words.append(f"coord {err:.2f} m" if err is not None and math.isfinite(err) else "coord -")
         words.append(f"acoustic tx {self.broadcasts}")

@@ -68,6 +68,9 @@ class VehicleTrack:
     s_hint_m: float | None = None
     stats: CrossTrackStats = field(default_factory=CrossTrackStats)
     mission_started_s: float | None = None  # first row with the mission running
+    #: the truth cross-track of the latest row if the vehicle was then running on a straight
+    #: leg (for the progress display's worst vehicle), else None; m
+    latest_cross_track_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -145,9 +148,11 @@ class RunLog:
             running = b is not None and b.mission_state == ls.MISSION_ACTIVE
             if running and track.mission_started_s is None:
                 track.mission_started_s = t_s
-            if (cross_m is not None and straight and running
-                    and t_s - track.mission_started_s >= CROSS_TRACK_SETTLE_S):
+            settled = (cross_m is not None and straight and running
+                       and t_s - track.mission_started_s >= CROSS_TRACK_SETTLE_S)
+            if settled:
                 track.stats.add(cross_m)
+            track.latest_cross_track_m = cross_m if settled else None
             gamma = self._gamma(track)
             gammas.append(gamma)
             all_running = all_running and running

@@ -58,3 +58,12 @@ def test_a_terminal_gets_one_bar_redrawn_in_place():
 def test_bad_duration_is_refused():
     with pytest.raises(ValueError):
         ProgressDisplay(io.StringIO(), duration_s=0.0)
+
+
+def test_a_big_fleet_is_named_by_its_worst_vehicles_not_a_column_each():
+    text = sample(50.0, progress_min_pct=3.0, progress_max_pct=4.0, vehicles_down=5,
+                  down_ids=(4, 9, 12, 20, 28), last_vehicle=17, worst_cross_track=(23, 2.345)).fields()
+    assert "mission 3.0-4.0% (last v17)" in text
+    assert "down 5 (v4,v9,v12 +2)" in text
+    assert "worst v23 xt 2.35 m" in text
+    assert len(text) < 160                        # one line, however many vehicles
