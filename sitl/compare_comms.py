@@ -65,7 +65,9 @@ def summarise(mode: str, report: dict, coop_start_s: float) -> dict:
         "coordination_error_rms_m": fleet["coordination_error_rms_m"],
         "coordination_error_max_m": fleet["coordination_error_max_m"],
         "converged_s": fleet["converged_s"],
-        "mission_time_s": report["sim_time_s"] - coop_start_s if complete else None,
+        # the start the ground station sent (it follows the setup), else the scenario's
+        "mission_time_s": (report["sim_time_s"] - (report.get("coop_start_s") or coop_start_s)
+                           if complete else None),
         "all_complete": complete,
     }
 
