@@ -19,8 +19,11 @@ MAVLINK_BELOW_CAN_PORTS = 20000
 
 
 def scenario(**overrides):
-    """The demo scenario on ports of its own, with no telemetry copy to the shared port 14550."""
-    sc = load_scenario(None)
+    """The demo scenario on ports of its own, with no telemetry copy to the shared port 14550.
+
+    ``vehicles`` goes to load_scenario, so that a large fleet gets the formation the launcher
+    fits to it (sitl.formation_fit), as on the command line."""
+    sc = load_scenario(None, vehicles=overrides.pop("vehicles", None))
     base = next(_port_bases)
     ports = dict(can_port_base=base, mavlink_port_base=base - MAVLINK_BELOW_CAN_PORTS, gcs_port=0)
     ports.update(overrides)
