@@ -308,7 +308,8 @@ class Fleet:
             optical_up=optical.links_up(world.t_us) if optical is not None else None,
             optical_pairs=optical.pair_count if optical is not None else 0,
             contacts=len(world.separation.events),
-            last_vehicle=min(shares)[1] if len(shares) > 1 else None, down_ids=tuple(down),
+            last_vehicle=min(shares)[1] if shares and min(shares)[0] < max(shares)[0] else None,
+            down_ids=tuple(down),
             worst_cross_track=worst))
 
     def _measure_processes(self) -> None:
