@@ -26,8 +26,9 @@ default_plan): vehicle i gets
 are also written into the run folder (``plans_dir``), so the run shows what was put on board.
 
 Reads: the mission files, the vehicles' MAVLink answers. Writes: MAVLink to the vehicles, the
-plan files. Parameters: the scenario's mavlink_port_base, coop_start_s, setup_timeout_s,
-signing_key_hex, vehicles.
+plan files. Parameters: the scenario's mavlink_port_base, coop_start_s, coop_start_fixed, setup_timeout_s
+(simulated seconds per protocol step), lockstep_timeout_s (wall seconds a job may work without
+waiting), signing_key_hex, vehicles.
 """
 
 from __future__ import annotations
