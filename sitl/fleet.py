@@ -57,7 +57,6 @@ from messages import lockstep_address
 from messages.angles import wrap_angle_rad
 from messages.geodesy import GeodeticOrigin
 from messages.ports import LOOPBACK_HOST, can_port, mavlink_port
-from messages.units import US_PER_S
 from messages.wpl import read_wpl
 from sitl import autopilot_process
 from sitl.acoustic.network import AcousticNetwork
@@ -73,6 +72,9 @@ from sitl.world import AutopilotEndpoint, World
 
 CAN_INTERFACE = "udp_loopback"
 HELLO_TIMEOUT_S = 30.0
+#: ... plus this much wall time per vehicle: every autopilot imports its libraries (about 1 s
+#: of CPU each) at once, so 30 of them on 2 busy cores take longer than HELLO_TIMEOUT_S alone.
+HELLO_TIMEOUT_PER_VEHICLE_S = 2.0
 SHUTDOWN_TIMEOUT_S = 5.0
 
 
@@ -171,6 +173,7 @@ class Fleet:
         self.process_metrics = ProcessMetrics()
         self.display: ProgressDisplay | None = None
         self._run_started_s = 0.0
+        self.coop_start_s: float | None = None  # the cooperative start the ground setup sent
 
     def say(self, text: str) -> None:
         if self.quiet:
@@ -223,14 +226,15 @@ class Fleet:
 
     def _accept_autopilots(self) -> None:
         assert self.server is not None and self.world is not None
-        self.server.settimeout(HELLO_TIMEOUT_S)
+        timeout_s = HELLO_TIMEOUT_S + HELLO_TIMEOUT_PER_VEHICLE_S * len(self.processes)
+        self.server.settimeout(timeout_s)
         pending = set(self.processes)
         while pending:
             try:
                 conn, _ = self.server.accept()
             except TimeoutError:
                 dead = {v: p.poll() for v, p in self.processes.items() if p.poll() is not None}
-                raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {HELLO_TIMEOUT_S} s; "
+                raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {timeout_s:g} s; "
                                    f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log") from None
             link = ls.FramedSocket(conn)
             conn.settimeout(self.scenario.lockstep_timeout_s)
@@ -263,7 +267,8 @@ class Fleet:
             self._measure_processes()
 
     def _ground_setup(self) -> None:
-        """Step the world at the setup pace while the ground station uploads and starts."""
+        """The ground station uploads, verifies, arms and starts every vehicle, in lockstep
+        with the world (sitl.ground_setup); sets the cooperative start time."""
         assert self.world is not None
         sc = self.scenario
         world = self.world
@@ -273,42 +278,44 @@ class Fleet:
                  if sc.optical.enabled else {})
         setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)), files)
         world.pacer = Pacer(sc.setup_speedup)
-        setup.start()
-        start_us = round(sc.coop_start_s * US_PER_S)
-        while not setup.done.is_set():
-            if world.t_us >= start_us:
-                # The vehicles answer only while the world runs, so waiting longer is no use.
-                raise RuntimeError(f"ground setup was not finished at the cooperative start "
-                                   f"(t={sc.coop_start_s:g} s); raise coop_start_s or setup_speedup")
-            world.step()
-        setup.join()
-        if setup.error is not None:
-            raise RuntimeError(f"ground setup failed: {setup.error}")
+        try:
+            self.coop_start_s = setup.run(world)
+        finally:
+            world.pacer = Pacer(sc.speedup)
         for line in setup.log:
             self.say(f"fleet: ground station: {line}")
-        world.pacer = Pacer(sc.speedup)
 
     def _progress(self, world: World) -> None:
         if self.display is None:
             return
-        shares, down = [], 0
+        shares: list[tuple[float, int]] = []
+        down: list[int] = []
+        worst: tuple[int, float] | None = None
+        tracks = self.run_log.tracks if self.run_log is not None else []
         for vid in range(1, world.n + 1):
             ap = world.autopilots.get(vid - 1)
             if ap is None or not ap.alive:
-                down += 1
-            elif ap.belief.path_length_m:
-                shares.append(PERCENT * ap.belief.s_m / ap.belief.path_length_m)
+                down.append(vid)
+                continue
+            if ap.belief.path_length_m:
+                shares.append((PERCENT * ap.belief.s_m / ap.belief.path_length_m, vid))
+            xt_m = tracks[vid - 1].latest_cross_track_m if tracks else None
+            if xt_m is not None and (worst is None or abs(xt_m) > worst[1]):
+                worst = (vid, abs(xt_m))
         errors = self.run_log.coordination.errors_m if self.run_log is not None else []
         broadcasts = (sum(self.acoustic.status(i).sent for i in range(world.n))
                       if self.acoustic is not None else 0)
         optical = world.optical
         self.display.update(ProgressSample(
             t_s=world.t_s, wall_s=wall_clock_s() - self._run_started_s,
-            progress_min_pct=min(shares) if shares else None, progress_max_pct=max(shares) if shares else None,
-            vehicles_down=down, coordination_error_m=errors[-1] if errors else None, broadcasts=broadcasts,
+            progress_min_pct=min(shares)[0] if shares else None, progress_max_pct=max(shares)[0] if shares else None,
+            vehicles_down=len(down), coordination_error_m=errors[-1] if errors else None, broadcasts=broadcasts,
             optical_up=optical.links_up(world.t_us) if optical is not None else None,
             optical_pairs=optical.pair_count if optical is not None else 0,
-            contacts=len(world.separation.events)))
+            contacts=len(world.separation.events),
+            last_vehicle=min(shares)[1] if shares and min(shares)[0] < max(shares)[0] else None,
+            down_ids=tuple(down),
+            worst_cross_track=worst))
 
     def _measure_processes(self) -> None:
         live = [p.pid for p in self.processes.values() if p.poll() is None]
@@ -318,7 +325,7 @@ class Fleet:
         """The run's report (see sitl.fleet_report)."""
         assert self.world is not None and self.run_log is not None and self.acoustic is not None
         return build_report(self.scenario, self.world, self.run_log, self.paths, self.acoustic,
-                            self.wall_time_s, self.process_metrics)
+                            self.wall_time_s, self.process_metrics, self.coop_start_s)
 
     def close(self) -> None:
         if self.world is not None:

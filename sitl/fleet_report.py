@@ -9,7 +9,8 @@ Writes: ``report.json`` in the run folder (:func:`write_report`); :func:`summary
 Parameters: none of its own; the scenario's seed, speed-up and comms are copied in.
 
 report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
-peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, fleet
+peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, coop_start_s
+(the cooperative start the ground station sent; null when it sent none), fleet
 (coordination summary; separation: min_separation_m with min_separation_t_s and
 min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_m_s}, from
 sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
@@ -35,6 +36,10 @@ from sitl.scenario import Scenario
 from sitl.world import World
 
 REPORT_FILE = "report.json"
+#: Up to this many vehicles the summary has a row each; a larger fleet gets aggregates.
+SUMMARY_TABLE_MAX_VEHICLES = 10
+#: Vehicles the aggregate summary names as the worst of each measure.
+SUMMARY_WORST_VEHICLES = 3
 KIB_PER_MIB = 1024.0
 #: /proc/<pid>/stat fields after the command name: utime and stime are the 12th and 13th.
 _UTIME_FIELD, _STIME_FIELD = 11, 12
@@ -83,7 +88,8 @@ def measure_processes(world_pid: int, autopilot_pids: Sequence[int],
 
 
 def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Sequence[ReferencePath],
-                 acoustic: AcousticNetwork, wall_time_s: float, processes: ProcessMetrics) -> dict[str, Any]:
+                 acoustic: AcousticNetwork, wall_time_s: float, processes: ProcessMetrics,
+                 coop_start_s: float | None = None) -> dict[str, Any]:
     """The report of one run, as report.json holds it."""
     w = world
     vehicles = {}
@@ -117,6 +123,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "peak_rss_mb": processes.peak_rss_mb,
         "cpu_time_s": processes.cpu_time_s,
         "comms": scenario.comms,
+        "coop_start_s": coop_start_s,
         "fleet": {**run_log.coordination.summary(), **w.separation.summary()},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
@@ -143,14 +150,46 @@ def separation_line(fleet: dict[str, Any]) -> str:
             f"({fleet['min_separation_pair']} at t={fleet['min_separation_t_s']:.1f} s)")
 
 
-def summary_table(report: dict[str, Any]) -> str:
-    """The per-vehicle table, the coordination result and the speed of the run, as text."""
+def _vehicle_table(vehicles: dict[str, Any]) -> list[str]:
+    """A row per vehicle: completion, cross-track RMS and max, progress, liveness."""
     rows = [f"{'vehicle':>7} {'complete':>8} {'cross-track RMS m':>18} {'max m':>7} {'progress m':>11} {'alive':>6}"]
-    for vid, v in sorted(report["vehicles"].items(), key=lambda kv: int(kv[0])):
+    for vid, v in sorted(vehicles.items(), key=lambda kv: int(kv[0])):
         rms = "-" if v["cross_track_rms_m"] is None else f"{v['cross_track_rms_m']:.3f}"
         mx = "-" if v["cross_track_max_m"] is None else f"{v['cross_track_max_m']:.3f}"
         rows.append(f"{vid:>7} {str(v['mission_complete']):>8} {rms:>18} {mx:>7} "
                     f"{v['progress_m']:>11.1f} {str(v['autopilot_alive']):>6}")
+    return rows
+
+
+def _fleet_lines(vehicles: dict[str, Any]) -> list[str]:
+    """The same as aggregates over the fleet, with the worst vehicles by name."""
+    by_id = sorted(vehicles.items(), key=lambda kv: int(kv[0]))
+    down = [f"v{vid}" + (f" at t={v['dropped_at_s']:.1f} s" if v.get("dropped_at_s") is not None else "")
+            for vid, v in by_id if not v["autopilot_alive"]]
+    complete = sum(1 for _, v in by_id if v["mission_complete"])
+    rows = [f"{len(by_id)} vehicles: {len(by_id) - len(down)} alive, {complete} complete "
+            f"(report.json has each vehicle)"]
+    rms = sorted(((v["cross_track_rms_m"], int(vid)) for vid, v in by_id if v["cross_track_rms_m"] is not None),
+                 key=lambda e: (-e[0], e[1]))
+    if rms:
+        median_m = sorted(e[0] for e in rms)[len(rms) // 2]
+        worst = ", ".join(f"v{vid} {m:.3f} m" for m, vid in rms[:SUMMARY_WORST_VEHICLES])
+        rows.append(f"cross-track RMS: median {median_m:.3f} m over {len(rms)} vehicles; worst: {worst}")
+    else:
+        rows.append("cross-track RMS: - (no settled straight-leg samples yet)")
+    progress = sorted((v["progress_m"], int(vid)) for vid, v in by_id)
+    least = ", ".join(f"v{vid} {m:.1f} m" for m, vid in progress[:SUMMARY_WORST_VEHICLES])
+    rows.append(f"progress: {progress[0][0]:.1f}-{progress[-1][0]:.1f} m; least: {least}")
+    if down:
+        rows.append(f"down: {', '.join(down)}")
+    return rows
+
+
+def summary_table(report: dict[str, Any]) -> str:
+    """The per-vehicle table (the fleet's aggregates and worst vehicles beyond
+    SUMMARY_TABLE_MAX_VEHICLES), the coordination result and the speed of the run, as text."""
+    vehicles = report["vehicles"]
+    rows = _vehicle_table(vehicles) if len(vehicles) <= SUMMARY_TABLE_MAX_VEHICLES else _fleet_lines(vehicles)
     fleet = report.get("fleet") or {}
     if fleet.get("converged_s") is not None:
         broadcasts = sum(v.get("broadcasts", 0) for v in report["vehicles"].values())
