@@ -1,10 +1,10 @@
 """Starting the fleet's autopilot processes, each one `python -m autopilot.main ARGS`.
 
 An autopilot spends about 1.1 s of CPU importing (the DroneCAN DSDL parse, scipy, numpy,
-python-can, the generated MAVLink dialect) before its first tick: a fifth of the CPU of a
-3-vehicle, 300 s run, and half a minute for 30 vehicles. So the launcher imports
-`autopilot.main` once, in the standard library's fork server
-(multiprocessing's "forkserver" start method with that module preloaded), and each
+python-can, the generated MAVLink dialect) and 0.3 s designing its yaw-rate LQR schedule
+before its first tick: a fifth of the CPU of a 3-vehicle, 300 s run, and half a minute for
+30 vehicles. So the launcher does both once, in the standard library's fork server
+(multiprocessing's "forkserver" start method, preloading `autopilot.preload`), and each
 autopilot is a fork of it that runs `autopilot.main.main(ARGS)` exactly as the command line
 would: its own process, its own pid, its own log file on stdout and stderr, stdin from
 /dev/null, its exit status that of main. Nothing is shared between autopilots after the
@@ -28,10 +28,12 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-#: The module every autopilot runs; preloaded by the fork server.
+#: The module every autopilot runs.
 AUTOPILOT_MODULE = "autopilot.main"
+#: Imported by the fork server: the autopilot, and the default control designs (see it).
+PRELOAD_MODULE = "autopilot.preload"
 _context = multiprocessing.get_context("forkserver")
-_context.set_forkserver_preload([AUTOPILOT_MODULE])
+_context.set_forkserver_preload([PRELOAD_MODULE])
 
 
 def _run_autopilot(argv: Sequence[str], log_path: str) -> None:

@@ -36,6 +36,7 @@ and the error would drive it further into saturation, so a long saturation does 
 from __future__ import annotations
 
 import bisect
+import functools
 import itertools
 import math
 from collections.abc import Sequence
@@ -308,11 +309,25 @@ def _coefficients(g: YawLqrGains) -> tuple[float, float, float, float]:
     return (g.k_sway_N_s, g.k_yaw_rate_N_m_s, g.k_integral_N_m_per_rad, g.k_feedforward_N_m_s)
 
 
+#: Distinct (model, speeds, weights) designs kept: a vehicle has one; tests try a few.
+SCHEDULE_CACHE_SIZE = 16
+
+
 def design_yaw_rate_schedule(
     model: VehicleModel, speeds_m_s: Sequence[float], weights: YawLqrWeights
 ) -> YawLqrSchedule:
-    """One LQR design per speed of ``speeds_m_s`` (strictly increasing)."""
-    return YawLqrSchedule(tuple(design_yaw_rate_lqr(model, float(u), weights) for u in speeds_m_s))
+    """One LQR design per speed of ``speeds_m_s`` (strictly increasing).
+
+    A pure function of frozen inputs with an immutable result, so designs are kept: the
+    schedule (a Riccati solve per speed) was 0.3 s of every autopilot's start, and an
+    autopilot forked from the launcher's fork server, which designs the default schedule
+    once (``sitl.autopilot_process``), now starts with it done."""
+    return _design_schedule(model, tuple(float(u) for u in speeds_m_s), weights)
+
+
+@functools.lru_cache(maxsize=SCHEDULE_CACHE_SIZE)
+def _design_schedule(model: VehicleModel, speeds_m_s: tuple[float, ...], weights: YawLqrWeights) -> YawLqrSchedule:
+    return YawLqrSchedule(tuple(design_yaw_rate_lqr(model, u, weights) for u in speeds_m_s))
 
 
 def schedule_speeds_m_s(top_speed_m_s: float, max_spacing_m_s: float) -> tuple[float, ...]:
