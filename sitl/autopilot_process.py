@@ -34,6 +34,9 @@ AUTOPILOT_MODULE = "autopilot.main"
 PRELOAD_MODULE = "autopilot.preload"
 _context = multiprocessing.get_context("forkserver")
 _context.set_forkserver_preload([PRELOAD_MODULE])
+#: Every autopilot forked in this process and not yet seen to have ended: the fork server
+#: lives as long as any of them (each holds its "alive" pipe), so it is stopped only after.
+_forked: set[AutopilotProcess] = set()
 
 
 def _run_autopilot(argv: Sequence[str], log_path: str) -> None:
@@ -65,6 +68,7 @@ class AutopilotProcess:
                                          name=f"autopilot {' '.join(argv[:2])}", daemon=False)
         self._process.start()
         self.pid: int = self._process.pid
+        _forked.add(self)
 
     @property
     def returncode(self) -> int | None:
@@ -100,9 +104,13 @@ def stop_server() -> None:
     """Stop the fork server (and the resource tracker it starts) once its autopilots have
     ended, and reap both, so that the launcher leaves no process behind and whoever times it
     (``time``, rusage) sees the autopilots' CPU: the server reaps them, the launcher reaps
-    the server. The next spawn starts a new one."""
+    the server. The next spawn starts a new one. While autopilots of another fleet of this
+    process still run, the server stays (waiting for it would wait for them)."""
     from multiprocessing import forkserver, resource_tracker
 
+    _forked.difference_update({p for p in _forked if p.poll() is not None})
+    if _forked:
+        return  # another fleet of this process still runs autopilots: its close stops it
     # Neither has a public stop; both are restarted by the next spawn.
     for server in (forkserver._forkserver, resource_tracker._resource_tracker):
         stop = getattr(server, "_stop", None)

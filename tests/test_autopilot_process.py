@@ -45,8 +45,13 @@ def test_wait_times_out_and_kill_ends_a_forked_autopilot(tmp_path):
         assert p.poll() is None
         with pytest.raises(subprocess.TimeoutExpired):
             p.wait(timeout=0.01)
+        # another fleet's close while this autopilot runs leaves the fork server alone
+        autopilot_process.stop_server()
+        assert autopilot_process.server_pid() is not None and p.poll() is None
         p.kill()
         assert p.wait(EXIT_TIMEOUT_S) == -9
+        autopilot_process.stop_server()
+        assert autopilot_process.server_pid() is None  # stopped and reaped once none runs
         conn.close()
     finally:
         server.close()
