@@ -66,5 +66,6 @@ def test_the_yaw_schedule_is_designed_once_per_input():
     inner_loops._design_schedule.cache_clear()
     fresh = inner_loops.design_yaw_rate_schedule(VehicleModel(), speeds, weights)
     assert fresh == first and fresh is not first  # the same design, made again
-    other = inner_loops.design_yaw_rate_schedule(VehicleModel(yaw_inertia_kg_m2=2.0 * VehicleModel().yaw_inertia_kg_m2), speeds, weights)
+    heavier = VehicleModel(yaw_inertia_kg_m2=2.0 * VehicleModel().yaw_inertia_kg_m2)
+    other = inner_loops.design_yaw_rate_schedule(heavier, speeds, weights)
     assert other != first
