@@ -101,21 +101,25 @@ def server_pid() -> int | None:
 
 
 def stop_server() -> None:
-    """Stop the fork server (and the resource tracker it starts) once its autopilots have
-    ended, and reap both, so that the launcher leaves no process behind and whoever times it
-    (``time``, rusage) sees the autopilots' CPU: the server reaps them, the launcher reaps
-    the server. The next spawn starts a new one. While autopilots of another fleet of this
-    process still run, the server stays (waiting for it would wait for them)."""
-    from multiprocessing import forkserver, resource_tracker
+    """Stop the fork server once its autopilots have ended, and reap it, so that whoever times
+    the launcher (``time``, rusage) sees the autopilots' CPU: the server reaps them, the
+    launcher reaps the server. The next spawn starts a new one. While autopilots of another
+    fleet of this process still run, the server stays (waiting for it would wait for them).
+
+    multiprocessing's resource tracker, which the fork server starts, is left alone: it may
+    serve other users of multiprocessing in this process (a pool's semaphores; a pool worker
+    holds its parent's), and it ends by itself when this process does."""
+    from multiprocessing import forkserver
 
     _forked.difference_update({p for p in _forked if p.poll() is not None})
     if _forked:
         return  # another fleet of this process still runs autopilots: its close stops it
-    # Neither has a public stop; both are restarted by the next spawn.
-    for server in (forkserver._forkserver, resource_tracker._resource_tracker):
-        stop = getattr(server, "_stop", None)
-        if stop is not None:
-            stop()
+    server = forkserver._forkserver
+    if getattr(server, "_forkserver_pid", None) is None:
+        return  # none started by this process
+    stop = getattr(server, "_stop", None)  # no public API to stop it
+    if stop is not None:
+        stop()
 
 
 def spawn(argv: Sequence[str], log_path: Path, direct: bool = False) -> AutopilotProcess | subprocess.Popen:

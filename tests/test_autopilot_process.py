@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import multiprocessing
 import subprocess
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 
 import pytest
 
@@ -69,3 +72,21 @@ def test_the_yaw_schedule_is_designed_once_per_input():
     heavier = VehicleModel(yaw_inertia_kg_m2=2.0 * VehicleModel().yaw_inertia_kg_m2)
     other = inner_loops.design_yaw_rate_schedule(heavier, speeds, weights)
     assert other != first
+
+
+def _fork_one_and_stop(log_path: str) -> int:
+    """In a pool worker: fork an autopilot that fails on its arguments, then stop the server."""
+    argv = ["--vehicle-id", "5", "--lockstep", NO_SERVER, "--can-interface", "virtual", "--can-channel", "w",
+            "--no-mavlink"]
+    p = autopilot_process.spawn(argv, Path(log_path))
+    code = p.wait(EXIT_TIMEOUT_S)
+    autopilot_process.stop_server()
+    return code
+
+
+def test_a_fleet_in_a_pool_worker_forks_and_stops_cleanly(tmp_path):
+    # compare_comms (and a sweep) run fleets in spawned pool workers, which share their
+    # parent's multiprocessing resource tracker: stopping must leave that one alone.
+    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        assert pool.submit(_fork_one_and_stop, str(tmp_path / "w.log")).result(timeout=EXIT_TIMEOUT_S) == 2
+        assert pool.submit(_fork_one_and_stop, str(tmp_path / "w2.log")).result(timeout=EXIT_TIMEOUT_S) == 2
