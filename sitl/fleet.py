@@ -2,6 +2,7 @@
 
     python -m sitl.fleet [--scenario FILE] [--vehicles N] [--seed K] [--duration S]
                          [--speedup X|max] [--out DIR] [--no-mission] [--align rough|refined]
+                         [--set NAME=VALUE ...]
 
 Plans each vehicle's lawnmower mission (QGC WPL files in DIR/missions), starts the
 world in this process and one autopilot process per vehicle, runs until every mission
@@ -68,6 +69,7 @@ from sitl.path_geometry import ReferencePath, reference_path
 from sitl.progress import PERCENT, ProgressDisplay, ProgressSample
 from sitl.run_log import RunLog
 from sitl.scenario import Scenario, load_scenario, parse_speedup
+from sitl.scenario_settings import parse_value, split_setting
 from sitl.world import AutopilotEndpoint, World
 
 CAN_INTERFACE = "udp_loopback"
@@ -386,6 +388,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--align", choices=sorted(ALIGN_MODES),
                     help="beam alignment law of every vehicle for the whole run (default: the scenario's, "
                          "refined unless it says otherwise)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="settings",
+                    help="any scenario key (duration_s), table key (lawnmower.legs) or autopilot parameter "
+                         "(ETC_THETA), as in the scenario file; repeatable")
     ap.add_argument("--quiet", action="store_true")
     return ap.parse_args(argv)
 
@@ -397,7 +402,8 @@ def main(argv: list[str] | None = None) -> int:
                          can_port_base=args.can_port_base, mavlink_port_base=args.mavlink_port_base,
                          no_mission=True if args.no_mission else None,
                          comms=args.comms, align=args.align)
-        scenario = load_scenario(args.scenario, **overrides)
+        settings = dict(split_setting(text) for text in args.settings)
+        scenario = load_scenario(args.scenario, {k: parse_value(v) for k, v in settings.items()}, **overrides)
         if args.speedup is not None:
             scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()
     except (ValueError, OSError) as exc:

@@ -27,6 +27,7 @@ from sitl.devices.nav_sensors import NavSensorParams
 from sitl.devices.pan_servo import PanServoParams
 from sitl.formation_fit import fit_formation
 from sitl.optical.spec import OpticalSpec
+from sitl.scenario_settings import settings_table
 
 DEFAULT_SCENARIO = Path(__file__).with_name("scenarios") / "demo.toml"
 
@@ -240,6 +241,8 @@ def _default_param(name: str) -> float:
 _NESTED = {"lawnmower": LawnmowerSpec, "current": CurrentSpec, "sensors": NavSensorParams, "esc": EscParams,
            "acoustic": AcousticParams, "modem": ModemParams, "optical": OpticalSpec, "pan": PanServoParams,
            "hull": HullParams}
+#: The scenario's tables (``[lawnmower]``...), whose keys a setting names as ``TABLE.KEY``.
+SCENARIO_TABLES = _NESTED
 
 
 def _build(cls, table: dict[str, Any], where: str):
@@ -253,8 +256,11 @@ def _build(cls, table: dict[str, Any], where: str):
         raise ValueError(f"{where} {exc}") from None
 
 
-def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
-    """Defaults <- demo.toml <- the user's file <- overrides (e.g. from the command line).
+def load_scenario(path: Path | None = None, settings: dict[str, Any] | None = None, **overrides: Any) -> Scenario:
+    """Defaults <- demo.toml <- the user's file <- settings <- overrides (e.g. from the command line).
+
+    ``settings`` are NAME -> value pairs (sitl.scenario_settings: ``lawnmower.legs``,
+    ``ETC_THETA``...), merged as one more file would be.
 
     The formation geometry the user left to the defaults is then fitted to the fleet size
     (sitl.formation_fit); what the user's file or the overrides set is kept as given."""
@@ -265,6 +271,10 @@ def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
             table = tomllib.load(fh)
         if p != DEFAULT_SCENARIO:
             explicit |= _key_names(table)
+        _merge(data, table)
+    if settings:
+        table = settings_table(settings, Scenario, _NESTED)
+        explicit |= _key_names(table)
         _merge(data, table)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
