@@ -28,6 +28,7 @@ import os
 import signal
 import sys
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 
 from sitl.scenario import load_scenario
@@ -90,7 +91,7 @@ def plan(args: argparse.Namespace) -> tuple[list[grid.RunPoint], SweepJob]:
                          grid.parse_grid(args.grid))
     out = args.out or Path("runs") / f"sweep-{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}"
     job = SweepJob(out_dir=str(out.resolve()), scenario_text=text, duration_s=args.duration,
-                   port_base=args.port_base, stop_event=f"medusa-sweep-stop-{uuid.uuid4().hex}")
+                   port_base=args.port_base, sweep_id=uuid.uuid4().hex)
     return points, job
 
 
@@ -110,8 +111,10 @@ def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def run_sweep(points: list[grid.RunPoint], job: SweepJob, client, quiet: bool = False) -> tuple[list[dict], bool]:
-    """Run every point on the client's cluster; (rows in point order, interrupted)."""
+def run_sweep(points: list[grid.RunPoint], job: SweepJob, client, quiet: bool = False,
+              on_started: Callable[[dict], None] | None = None) -> tuple[list[dict], bool]:
+    """Run every point on the client's cluster; (rows in point order, interrupted).
+    ``on_started`` gets each run's start message (run, worker_pid, fleet_pid)."""
     from distributed import Event, wait
 
     stop = Event(job.stop_event, client=client)
@@ -120,6 +123,15 @@ def run_sweep(points: list[grid.RunPoint], job: SweepJob, client, quiet: bool = 
     index = {f.key: i for i, f in enumerate(futures)}
     rows: list[dict | None] = [None] * len(points)
     progress = SweepProgress(len(points), client.dashboard_link, quiet=quiet)
+    started: set[str] = set()   # runs whose fleet a worker started (their event), by run name
+
+    def run_started(event: tuple[float, dict]) -> None:
+        started.add(event[1]["run"])
+        progress.started(event[1])
+        if on_started is not None:
+            on_started(event[1])
+
+    client.subscribe_topic(job.topic, run_started)
     pending = set(futures)
     interrupted = False
     try:
@@ -131,7 +143,7 @@ def run_sweep(points: list[grid.RunPoint], job: SweepJob, client, quiet: bool = 
             for future in done:
                 rows[index[future.key]] = _row(future, points[index[future.key]])
                 progress.finished(rows[index[future.key]])
-            progress.update(_running(client, pending))
+            progress.update(sum(points[index[f.key]].run_name() in started for f in pending))
     except KeyboardInterrupt:
         interrupted = True
         # Each running task stops its fleet, each task not yet started returns at once:
@@ -147,15 +159,6 @@ def run_sweep(points: list[grid.RunPoint], job: SweepJob, client, quiet: bool = 
     finally:
         progress.close()
     return [r for r in rows if r is not None], interrupted
-
-
-def _running(client, pending) -> int:
-    """Runs executing now: a worker's "processing" tasks may include ones queued behind its
-    one thread, so at most one per thread counts."""
-    keys = {f.key for f in pending}
-    threads = client.nthreads()
-    return sum(min(threads.get(worker, 1), sum(k in keys for k in ks))
-               for worker, ks in client.processing().items())
 
 
 def _row(future, point: grid.RunPoint) -> dict:

@@ -1,7 +1,7 @@
 """A sweep's progress: runs done, failed and running, on one tqdm bar or as plain lines.
 
 Reads: what the sweep's loop tells it. Writes: to stderr (a terminal: one live bar; else a
-line per finished run), and once, the Dask dashboard's address when the cluster has one.
+line per started and per finished run), and once, the Dask dashboard's address when the cluster has one.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ class SweepProgress:
 
     def finished(self, row: dict[str, Any]) -> None:
         self.done += 1
+        self.running = max(0, self.running - 1)
         self.failed += row["status"] != STATUS_OK
         if self.quiet:
             return
@@ -44,6 +45,13 @@ class SweepProgress:
         else:
             detail = "" if row["status"] == STATUS_OK else f": {row['error']}"
             print(f"sweep: {self._fields()}; {row['run']} {row['status']}{detail}", file=self.stream, flush=True)
+
+    def started(self, message: dict[str, Any]) -> None:
+        """A worker started a run's fleet (plain lines only: the bar counts it as running)."""
+        if self.quiet or self._bar is not None:
+            return
+        print(f"sweep: {message['run']} started (fleet pid {message['fleet_pid']}, worker pid "
+              f"{message['worker_pid']})", file=self.stream, flush=True)
 
     def update(self, running: int) -> None:
         self.running = running

@@ -58,7 +58,17 @@ class SweepJob:
     scenario_text: str | None = None    # the base scenario file's text; None: the default
     duration_s: float | None = None
     port_base: int = DEFAULT_PORT_BASE
-    stop_event: str | None = None       # name of the sweep's distributed.Event
+    sweep_id: str | None = None         # names the sweep's stop event and event topic; None: no Dask
+
+    @property
+    def stop_event(self) -> str | None:
+        """Name of the sweep's ``distributed.Event``: set, every run stops."""
+        return None if self.sweep_id is None else f"medusa-sweep-stop-{self.sweep_id}"
+
+    @property
+    def topic(self) -> str | None:
+        """The Dask event topic on which each run says it started (run, worker and fleet pids)."""
+        return None if self.sweep_id is None else f"medusa-sweep-{self.sweep_id}"
 
 
 def run_dir(job: SweepJob, point: RunPoint) -> Path:
@@ -100,7 +110,7 @@ def run_point(point: RunPoint, job: SweepJob) -> dict[str, Any]:
         with PortSlot(scenario.vehicles, job.port_base) as block:
             cmd = fleet_command(point, job, folder, block)
             (folder / COMMAND_FILE).write_text(shlex.join(cmd) + "\n")
-            code = _run_guarded(cmd, folder / LOG_FILE, job.stop_event)
+            code = _run_guarded(cmd, folder / LOG_FILE, job, point.run_name())
     except (ValueError, OSError, RuntimeError) as exc:
         row["error"] = str(exc)
         return row
@@ -115,14 +125,15 @@ def run_point(point: RunPoint, job: SweepJob) -> dict[str, Any]:
     return row
 
 
-def _run_guarded(cmd: list[str], log_path: Path, stop_event: str | None) -> int | None:
+def _run_guarded(cmd: list[str], log_path: Path, job: SweepJob, run: str) -> int | None:
     """Run the fleet under the orphan guard; its exit code, or None when the sweep stopped it."""
     guarded = [sys.executable, "-m", "sitl.sweep.orphan_guard", str(os.getpid()), "--", *cmd]
-    event = _event(stop_event)
+    event = _event(job.stop_event)
     if event is not None and event.is_set():
         return None  # queued behind the runs that were going when the sweep was stopped
     with open(log_path, "w") as log:
         proc = subprocess.Popen(guarded, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        _announce(job.topic, {"run": run, "worker_pid": os.getpid(), "fleet_pid": proc.pid})
         try:
             while True:
                 try:
@@ -151,6 +162,19 @@ def _event(name: str | None):
     from distributed import Event
 
     return Event(name)
+
+
+def _announce(topic: str | None, message: dict[str, Any]) -> None:
+    """Tell the sweep's client (and Dask's dashboard) that a run started."""
+    if topic is None:
+        return
+    from distributed import get_worker
+
+    try:
+        worker = get_worker()
+    except ValueError:
+        return  # called outside a Dask worker
+    worker.log_event(topic, message)
 
 
 def _log_tail(path: Path) -> str:
