@@ -21,7 +21,7 @@ def _report(rms: float, broadcasts: tuple[int, ...] = (3, 4, 5), optical: bool =
     vehicles = {str(i + 1): {"broadcasts": b, "airtime_percent": 1.0 + i, "lost_collision": i,
                              "cross_track_rms_m": 0.1 * (i + 1), "mission_complete": i != 2}
                 for i, b in enumerate(broadcasts)}
-    report = {"vehicles": vehicles, "sim_time_s": 300.0, "real_time_factor": 12.0,
+    report = {"vehicles": vehicles, "sim_time_s": 300.0, "real_time_factor": 12.0, "coop_start_s": 20.0,
               "fleet": {"coordination_error_rms_m": rms, "coordination_error_max_m": 2 * rms, "converged_s": 21.0}}
     if optical:
         pair = ("in_range_s", "misalignment_rms_deg", "uptime_percent")
@@ -38,6 +38,11 @@ def test_report_metrics_sum_and_average_over_the_fleet():
     assert row["airtime_percent"] == pytest.approx(2.0)
     assert row["cross_track_rms_m"] == pytest.approx(0.2)
     assert row["mission_complete_vehicles"] == 2
+    assert row["mission_time_s"] is None  # vehicle 3 did not complete
+    done = _report(0.25)
+    for v in done["vehicles"].values():
+        v["mission_complete"] = True
+    assert report_metrics(done)["mission_time_s"] == pytest.approx(280.0)
     assert row["misalignment_rms_deg"] is None
 
 

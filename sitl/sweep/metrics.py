@@ -20,8 +20,10 @@ METRIC_COLUMNS = (
     "broadcasts",
     "airtime_percent",
     "collisions",
+    "refused_by_modem",
     "cross_track_rms_m",
     "mission_complete_vehicles",
+    "mission_time_s",
     "sim_time_s",
     "misalignment_rms_deg",
     "optical_uptime_percent",
@@ -46,8 +48,13 @@ def report_metrics(report: dict[str, Any]) -> dict[str, Any]:
         "broadcasts": sum(v.get("broadcasts", 0) for v in vehicles),
         "airtime_percent": _mean([v.get("airtime_percent") for v in vehicles]),
         "collisions": sum(v.get("lost_collision", 0) for v in vehicles),
+        "refused_by_modem": sum(v.get("refused_by_modem", 0) for v in vehicles),
         "cross_track_rms_m": _mean([v["cross_track_rms_m"] for v in vehicles]),
         "mission_complete_vehicles": sum(bool(v["mission_complete"]) for v in vehicles),
+        # from the cooperative start to the last vehicle's completion, when all completed
+        "mission_time_s": (report["sim_time_s"] - report["coop_start_s"]
+                           if all(v["mission_complete"] for v in vehicles) and report.get("coop_start_s") is not None
+                           else None),
         "sim_time_s": report["sim_time_s"],
         "misalignment_rms_deg": None,
         "optical_uptime_percent": None,
