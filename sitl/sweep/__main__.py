@@ -169,13 +169,9 @@ def _row(future, point: grid.RunPoint) -> dict:
     return row
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
-    try:
-        points, job = plan(args)
-    except (ValueError, OSError) as exc:
-        print(f"sweep: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+def sweep_to_files(points: list[grid.RunPoint], job: SweepJob, args: argparse.Namespace) -> tuple[list[dict], bool]:
+    """Run the sweep on the cluster ``args`` names (``scheduler``, ``workers``, ``quiet``) and
+    write sweep.csv, summary.json and sweep.png of the rows it got; (rows, interrupted)."""
     out = Path(job.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGTERM, _raise_interrupt)  # a background sweep ignores SIGINT
@@ -194,10 +190,21 @@ def main(argv: list[str] | None = None) -> int:
         write_csv(rows, out)
         write_summary(rows, out)
         write_plot(rows, out)
+    return rows, interrupted
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        points, job = plan(args)
+    except (ValueError, OSError) as exc:
+        print(f"sweep: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    rows, interrupted = sweep_to_files(points, job, args)
     failed = sum(r["status"] != STATUS_OK for r in rows)
     print(f"sweep: {len(rows)} of {len(points)} runs, {failed} failed or stopped"
           f"{'; interrupted' if interrupted else ''}", file=sys.stderr)
-    print(out)
+    print(job.out_dir)
     if interrupted:
         return EXIT_INTERRUPTED
     return EXIT_FAILED if failed else EXIT_OK
