@@ -57,20 +57,37 @@ def speed_reference_limits_m_s(p: ParamStore, model: VehicleModel | None = None)
     return 0.0, min(p["SPD_REF_MAX_M_S"], held_m_s)
 
 
-def coordination_params(p: ParamStore, u_L_per_s: float, path_length_m: float) -> CoordinationParams:
+#: COOP_USE_MEAN's values: the sum, the mean, or by the neighbour mode.
+USE_MEAN_SUM = 0
+USE_MEAN_MEAN = 1
+USE_MEAN_BY_MODE = 2
+#: COOP_NBR_MODE of the line graph (the one mode whose sum stays the paper's).
+NBR_MODE_LINE = 0
+
+
+def coordination_params(p: ParamStore, u_L_per_s: float, path_length_m: float,
+                        neighbour_mode: int = NBR_MODE_LINE) -> CoordinationParams:
     """The speed law's parameters for a path of ``path_length_m`` at formation speed u_L (1/s).
 
     COOP_PAPER_LAW 1 gives eq. 11 as printed (tanh slope 1 on normalised gamma); 0 converts
     COOP_K_ARC_PER_M, a slope on the disagreement in metres, to the slope on gamma for this
     path, so that one value gives the same correction per metre on any path.
+
+    COOP_USE_MEAN 2 takes the sum (eq. 11 as printed) on the line and the mean on the heard and
+    explicit graphs: there the degree can be large and changes with the graph, and the sum's
+    slope grows with it (29 neighbours would saturate the tanh at 1/29 of the disagreement
+    that saturates it for one).
     """
+    use_mean = p.get_int("COOP_USE_MEAN")
+    if use_mean == USE_MEAN_BY_MODE:
+        use_mean = USE_MEAN_SUM if neighbour_mode == NBR_MODE_LINE else USE_MEAN_MEAN
     if p.get_int("COOP_PAPER_LAW"):
         k_gamma = coordination.PAPER_K_GAMMA
     else:
         k_gamma = coordination.k_gamma_from_arc_length(p["COOP_K_ARC_PER_M"], path_length_m)
     return CoordinationParams.from_ratio(
         u_L_per_s, p["COOP_KXI_RATIO"], k_gamma=k_gamma,
-        use_mean=bool(p.get_int("COOP_USE_MEAN")), delay_compensation=bool(p.get_int("COOP_DELAY_COMP")))
+        use_mean=use_mean == USE_MEAN_MEAN, delay_compensation=bool(p.get_int("COOP_DELAY_COMP")))
 
 
 def time_trigger_template(p: ParamStore, path_length_m: float) -> TimeTriggerParams:

@@ -111,9 +111,16 @@ PARAMETERS: tuple[ParamDef, ...] = (
     P("PF_K_DELTA", "1/m", 1.0, 0.0, 10.0, "Approach angle shaping k_delta"),
     P("PF_MIN_GSPD_M_S", "m/s", 0.05, 0.0, 1.0, "Below this ground speed, heading replaces course over ground"),
     # --- cooperative path following (paper section 3) -----------------------------
+    P("COOP_NBR_MODE", "", 0, 0, 2,
+      "Neighbours of the speed law: 0 line (COOP_NBR_MASK, the paper's reading), 1 heard (every "
+      "vehicle heard within COOP_NBR_TOUT_S), 2 explicit (the graph file upload/coord_graph.txt)",
+      integer=True),
     P("COOP_NBR_MASK", "", 0, 0, 16777215,
-      "Neighbours in the coordination graph: bit k-1 set = vehicle k (1..24); 0 = the line "
+      "Line mode's neighbours: bit k-1 set = vehicle k (1..24); 0 = the line "
       "graph of the paper's Fig. 6 (vehicles i-1 and i+1)", integer=True),
+    P("COOP_NBR_TOUT_S", "s", 300.0, 1.0, 3600.0,
+      "Heard mode: a vehicle not heard for this long leaves the graph (its estimate is never used "
+      "older than this)"),
     P("COOP_KXI_RATIO", "", 0.5, 0.01, 0.95,
       "Coordination gain k_xi as a fraction of u_L (< 1 keeps the speed positive)"),
     P("COOP_PAPER_LAW", "", 0, 0, 1,
@@ -121,13 +128,17 @@ PARAMETERS: tuple[ParamDef, ...] = (
       "path grows); 0: slope COOP_K_ARC_PER_M on the disagreement in metres", integer=True),
     P("COOP_K_ARC_PER_M", "1/m", 0.4, 1e-4, 100.0,
       "Slope of the speed law's tanh on the arc-length disagreement (k_gamma / L), with COOP_PAPER_LAW 0"),
-    P("COOP_USE_MEAN", "", 0, 0, 1,
-      "1: mean over neighbours in the speed law (DSOR stack), 0: sum (paper)", integer=True),
+    P("COOP_USE_MEAN", "", 2, 0, 2,
+      "Speed law over neighbours: 0 sum (paper), 1 mean (DSOR stack), 2 by the neighbour mode "
+      "(sum on the line, mean on the heard and explicit graphs, whose degree may be large)", integer=True),
     P("COOP_DELAY_COMP", "", 1, 0, 1,
       "1: compensate each received gamma for its age (sample time in the frame)", integer=True),
     P("ETC_CHECK_HZ", "Hz", 10, 1, 20, "Rate of the event-triggered communication check (after each control step)",
       reboot_required=True),
     P("ETC_MIN_GAP_S", "s", 1.0, 0.0, 60.0, "Minimum time between two coordination broadcasts (modem airtime)"),
+    P("ETC_MAX_GAP_S", "s", 120.0, 1.0, 3600.0,
+      "Heard mode: longest time between two broadcasts of an event-triggered vehicle, so that its "
+      "neighbours keep hearing it (below COOP_NBR_TOUT_S)"),
     P("ETC_C1_M", "m", 2.5, 1e-3, 500.0,
       "Time trigger (eq. 14): floor c1 of eta(t) = c1 + c2 exp(-alpha t), as along-path error"),
     P("ETC_C2_M", "m", 50.0, 0.0, 5000.0, "Time trigger (eq. 14): decaying part c2 of eta(t), as along-path error"),

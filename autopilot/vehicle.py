@@ -52,6 +52,7 @@ from autopilot.subsystems.mission_manager import WHOLE_MISSION, MissionManager, 
 from autopilot.subsystems.navigation import Navigation, NavigationStatus
 from autopilot.subsystems.pan_axis import PanAxis
 from messages import lockstep as ls
+from messages.coord_graph import REMOTE_COORD_GRAPH
 from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
 
 
@@ -110,7 +111,8 @@ class Vehicle:
         can.attach(self.esc_link)
         self.navigation = Navigation()
         self.mission = MissionManager(params, self._outbox)
-        self.coordination = Coordination(params, acoustic, self.mission, coop_log)
+        graph_file = None if fs_root is None else fs_root / REMOTE_COORD_GRAPH.lstrip("/")
+        self.coordination = Coordination(params, acoustic, self.mission, coop_log, graph_file=graph_file)
         self.guidance = GuidanceControl(params, self.navigation, self.mission, self.coordination)
         self.esc = EscOutput(params, self.esc_link, self.guidance)
         # The optical head's subsystems exist only on a vehicle that carries one (OPT_ENABLE).

@@ -25,6 +25,7 @@ writes the run folder DIR:
                                 ground put there: optical_plan.txt, paths/vehicle_<j>.waypoints)
     missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
     missions/vehicle_<i>_optical_plan.txt   the optical plan the ground uploads (optical link on)
+    missions/coord_graph.txt    the coordination graph the ground uploads (coop_neighbours = explicit)
 
 Ports (all on 127.0.0.1): vehicle i's CAN bus is UDP `can_port_base + i` (sniff it with
 `python -m gcs_tools.candump <port>`); its MAVLink is UDP `mavlink_port_base + i` (its files:
@@ -41,6 +42,7 @@ import argparse
 import datetime as _dt
 import math
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -56,6 +58,7 @@ from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from messages import lockstep_address
 from messages.angles import wrap_angle_rad
+from messages.coord_graph import COORD_GRAPH_FILE, REMOTE_COORD_GRAPH, write_coord_graph
 from messages.geodesy import GeodeticOrigin
 from messages.ports import LOOPBACK_HOST, can_port, mavlink_port
 from messages.wpl import read_wpl
@@ -63,12 +66,12 @@ from sitl import autopilot_process
 from sitl.acoustic.network import AcousticNetwork
 from sitl.dynamics import medusa
 from sitl.fleet_report import ProcessMetrics, build_report, measure_processes, summary_table, write_report
-from sitl.ground_setup import GroundSetup, optical_uploads
+from sitl.ground_setup import FileUpload, GroundSetup, optical_uploads
 from sitl.pacer import Pacer, wall_clock_s
 from sitl.path_geometry import ReferencePath, reference_path
 from sitl.progress import PERCENT, ProgressDisplay, ProgressSample
 from sitl.run_log import RunLog
-from sitl.scenario import Scenario, load_scenario, parse_speedup
+from sitl.scenario import COOP_NBR_MODE, Scenario, load_scenario, parse_speedup
 from sitl.scenario_settings import parse_value, split_setting
 from sitl.world import AutopilotEndpoint, World
 
@@ -121,6 +124,11 @@ def initial_states(scenario: Scenario, paths: list[ReferencePath]) -> np.ndarray
     return states
 
 
+def coord_graph_file(out_dir: FsPath) -> FsPath:
+    """The run's coordination graph file (explicit neighbour mode), as put on every vehicle."""
+    return out_dir / "missions" / COORD_GRAPH_FILE
+
+
 def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir: FsPath,
                     mission: FsPath | None) -> autopilot_process.AutopilotProcess | subprocess.Popen:
     cmd = [
@@ -151,6 +159,11 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir:
     for name, value in scenario.autopilot_params.items():
         cmd += ["--set", f"{name}={value}"]
     cmd += ["--set", f"OPT_ALIGN_MODE={ALIGN_MODES[scenario.align]}"]
+    cmd += ["--set", f"COOP_NBR_MODE={COOP_NBR_MODE[scenario.neighbour_mode()]}"]
+    if scenario.neighbour_mode() == "explicit" and scenario.mission_upload == "file" and not scenario.no_mission:
+        # no ground station to upload it: the graph is on board at boot, as the mission is
+        (fs_root / REMOTE_COORD_GRAPH.lstrip("/")).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(coord_graph_file(out_dir), fs_root / REMOTE_COORD_GRAPH.lstrip("/"))
     # A vehicle of a scenario without the optical link has no optical head to drive.
     cmd += ["--set", f"OPT_ENABLE={int(scenario.optical.enabled)}"]
     return autopilot_process.spawn(cmd, out_dir / f"vehicle_{vehicle_id}_autopilot.log")
@@ -205,6 +218,9 @@ class Fleet:
             lockstep = f"{LOOPBACK_HOST}:{self.server.getsockname()[1]}"
         self.say(f"fleet: world lockstep server on {lockstep}, physics {sc.physics_rate_hz:g} Hz, "
                  f"speed-up {'max' if sc.speedup is None else f'{sc.speedup:g}x'}")
+        if sc.neighbour_mode() == "explicit":
+            write_coord_graph(coord_graph_file(self.out_dir), sc.coord_graph,
+                              comment=f"coordination graph of the {sc.vehicles} vehicles (coop_neighbours = explicit)")
         for vid in range(1, sc.vehicles + 1):
             planned = self.out_dir / "missions" / f"vehicle_{vid}.waypoints"
             if sc.no_mission:
@@ -278,6 +294,9 @@ class Fleet:
         lengths = [p.length_m for p in self.paths]
         files = (optical_uploads(sc.vehicles, self.uploads, self.out_dir / "missions", sc.optical_plans())
                  if sc.optical.enabled else {})
+        if sc.neighbour_mode() == "explicit":
+            for vid in self.uploads:
+                files.setdefault(vid, []).append(FileUpload(coord_graph_file(self.out_dir), REMOTE_COORD_GRAPH))
         setup = GroundSetup(sc, self.uploads, sc.lawnmower.speed_m_s / (sum(lengths) / len(lengths)), files)
         world.pacer = Pacer(sc.setup_speedup)
         try:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any
@@ -36,6 +36,7 @@ from sitl.scenario import Scenario
 from sitl.world import World
 
 REPORT_FILE = "report.json"
+S_PER_H = 3600.0
 #: Up to this many vehicles the summary has a row each; a larger fleet gets aggregates.
 SUMMARY_TABLE_MAX_VEHICLES = 10
 #: Vehicles the aggregate summary names as the worst of each measure.
@@ -116,6 +117,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
     return {
         "seed": scenario.seed,
         "vehicles_count": w.n,
+        "coop_neighbours": scenario.neighbour_mode(),
         "sim_time_s": w.t_s,
         "wall_time_s": wall_time_s,
         "real_time_factor": w.t_s / wall_time_s if wall_time_s > 0 else None,
@@ -124,10 +126,22 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "cpu_time_s": processes.cpu_time_s,
         "comms": scenario.comms,
         "coop_start_s": coop_start_s,
-        "fleet": {**run_log.coordination.summary(), **w.separation.summary()},
+        "fleet": {**run_log.coordination.summary(), **w.separation.summary(),
+                  **channel_load(vehicles.values(), w.t_s - (coop_start_s or scenario.coop_start_s))},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
     }
+
+
+def channel_load(vehicles: Iterable[dict[str, Any]], coop_s: float) -> dict[str, Any]:
+    """The acoustic channel's use by the whole fleet: broadcasts, and per vehicle-hour of the
+    cooperative mission (the figure that compares fleets of any size), frames lost to collisions."""
+    vehicles = list(vehicles)
+    broadcasts = sum(v.get("broadcasts", 0) for v in vehicles)
+    vehicle_hours = len(vehicles) * coop_s / S_PER_H
+    return {"broadcasts": broadcasts,
+            "broadcasts_per_vehicle_hour": broadcasts / vehicle_hours if vehicle_hours > 0 else None,
+            "collisions": sum(v.get("lost_collision", 0) for v in vehicles)}
 
 
 def write_report(report: dict[str, Any], out_dir: FsPath) -> FsPath:

@@ -13,9 +13,11 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from autopilot.coop.coordination import CommGraph
 from autopilot.optical_config import ALIGN_MODES
 from autopilot.params import PARAMETERS
 from messages.comms_modes import parse_comms
+from messages.coord_graph import CoordGraphError, format_coord_graph, parse_coord_graph
 from messages.hull import HullParams, check_lateral_offsets, check_start_poses
 from messages.optical_plan import OpticalPlanError, PlanEntry, parse_optical_plan
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
@@ -30,6 +32,11 @@ from sitl.optical.spec import OpticalSpec
 from sitl.scenario_settings import settings_table
 
 DEFAULT_SCENARIO = Path(__file__).with_name("scenarios") / "demo.toml"
+#: coop_neighbours' values, and the autopilot's COOP_NBR_MODE of each resolved one.
+NEIGHBOUR_MODES = ("auto", "line", "heard", "explicit")
+COOP_NBR_MODE = {"line": 0, "heard": 1, "explicit": 2}
+#: With coop_neighbours = "auto", fleets up to this size use the line graph (the paper's three).
+LINE_GRAPH_MAX_VEHICLES = 3
 
 
 @dataclass(frozen=True)
@@ -102,6 +109,13 @@ class Scenario:
     # Beam alignment law of every vehicle's optical head for the whole run: "rough"
     # (eqs. 16-20) or "refined" (eq. 21's sweep on top); sets OPT_ALIGN_MODE.
     align: str = "refined"
+    # The coordination graph (the autopilots' COOP_NBR_MODE): "line" (i-1, i+1: our reading of
+    # the paper's three-vehicle Fig. 6), "heard" (every vehicle heard within COOP_NBR_TOUT_S,
+    # the acoustic link being a broadcast medium), "explicit" (the edges of coord_graph, put on
+    # every vehicle as upload/coord_graph.txt), or "auto": the line up to
+    # LINE_GRAPH_MAX_VEHICLES vehicles, heard above (a line's connectivity falls as 1/N^2).
+    coop_neighbours: str = "auto"
+    coord_graph: tuple[tuple[int, int], ...] = ()   # explicit mode's edges, [[1, 2], [2, 3], ...]
     coord_converged_m: float = 1.0   # coordination error at or below which the fleet counts as converged
     coord_steady_after_s: float = 30.0  # steady-state statistics start this long after convergence
     lawnmower: LawnmowerSpec = LawnmowerSpec()
@@ -156,6 +170,36 @@ class Scenario:
                     raise ValueError(f"[optical_plan] vehicle {key}: partner {entry.partner} is not "
                                      f"in a fleet of {self.vehicles}")
         return plans
+
+    def neighbour_mode(self) -> str:
+        """The graph every autopilot uses: coop_neighbours with "auto" resolved."""
+        if self.coop_neighbours != "auto":
+            return self.coop_neighbours
+        return "line" if self.vehicles <= LINE_GRAPH_MAX_VEHICLES else "heard"
+
+    def _check_coord_graph(self) -> None:
+        if self.coop_neighbours not in NEIGHBOUR_MODES:
+            raise ValueError(f"coop_neighbours must be one of {list(NEIGHBOUR_MODES)}, got {self.coop_neighbours!r}")
+        if "COOP_NBR_MODE" in self.autopilot_params:
+            raise ValueError("set the coordination graph with the scenario's coop_neighbours key, "
+                             "not with COOP_NBR_MODE in [autopilot_params]")
+        if self.coop_neighbours != "explicit":
+            if self.coord_graph:
+                raise ValueError("coord_graph is given but coop_neighbours is not \"explicit\"")
+            return
+        if not self.coord_graph:
+            raise ValueError("coop_neighbours = \"explicit\" needs coord_graph, a list of [i, j] edges")
+        try:
+            edges = parse_coord_graph(format_coord_graph(self.coord_graph))
+        except (CoordGraphError, TypeError, ValueError) as exc:
+            raise ValueError(f"coord_graph: {exc}") from None
+        outside = sorted({v for e in edges for v in e if v > self.vehicles})
+        if outside:
+            raise ValueError(f"coord_graph names vehicle(s) {outside}, the fleet has {self.vehicles}")
+        try:
+            CommGraph.from_edges(edges, ids=range(1, self.vehicles + 1))
+        except ValueError as exc:
+            raise ValueError(f"coord_graph: {exc}") from None
 
     def start(self, index: int) -> VehicleStart:
         return self.starts[index] if index < len(self.starts) else VehicleStart()
@@ -224,6 +268,7 @@ class Scenario:
         if not isinstance(self.stop_on_contact, bool):
             raise ValueError(f"stop_on_contact must be true or false, got {self.stop_on_contact!r}")
         self._check_separation()
+        self._check_coord_graph()
         self.optical_plans()
         if self.optical.enabled:
             pan_max_deg = self.autopilot_params.get("OPT_PAN_MAX_DEG", _default_param("OPT_PAN_MAX_DEG"))
@@ -286,6 +331,8 @@ def load_scenario(path: Path | None = None, settings: dict[str, Any] | None = No
             kwargs[key] = tuple(_build(FaultSpec, v, "[[faults]]") for v in value)
         elif key == "formation_offsets_m":
             kwargs[key] = tuple(float(v) for v in value)
+        elif key == "coord_graph":
+            kwargs[key] = _edges(value)
         elif key == "speedup":
             kwargs[key] = parse_speedup(value)
         else:
@@ -295,6 +342,15 @@ def load_scenario(path: Path | None = None, settings: dict[str, Any] | None = No
     if "coop_start_s" in explicit:
         scenario = replace(scenario, coop_start_fixed=True)
     return fit_formation(scenario, explicit).validate()
+
+
+def _edges(value: Any) -> tuple[tuple[int, int], ...]:
+    """coord_graph's [[i, j], ...] as a tuple of pairs; ValueError for another shape."""
+    if not isinstance(value, list) or not all(isinstance(e, list) and len(e) == 2 for e in value):
+        raise ValueError(f"coord_graph must be a list of [i, j] edges, got {value!r}")
+    if not all(isinstance(v, int) and not isinstance(v, bool) for e in value for v in e):
+        raise ValueError(f"coord_graph: vehicle ids must be integers, got {value!r}")
+    return tuple((e[0], e[1]) for e in value)
 
 
 def _key_names(table: dict[str, Any]) -> set[str]:

@@ -41,6 +41,8 @@ SHORT_M, LONG_M = lawnmower_length_m(2), lawnmower_length_m(8)
 def other_value(name: str) -> float:
     """A value of the parameter other than its default, within its range."""
     d = DECLARED[name]
+    if name == "COOP_USE_MEAN":
+        return law_config.USE_MEAN_MEAN  # the default (by mode) sums on the line, as 0 does
     if d.integer:
         return d.maximum if d.default != d.maximum else d.minimum
     value = d.default * 0.7 if d.default * 0.7 >= d.minimum else 0.5 * (d.default + d.maximum)
@@ -64,7 +66,8 @@ def expected(values: dict[str, float], L_m: float, u_L: float) -> dict[str, obje
         "u_L_per_s": u_L,
         "k_xi_per_s": values["COOP_KXI_RATIO"] * u_L,
         "k_gamma": PAPER_K_GAMMA if paper else values["COOP_K_ARC_PER_M"] * L_m,
-        "use_mean": bool(values["COOP_USE_MEAN"]),
+        # 2 (by mode): the line, which built() asks for, sums
+        "use_mean": values["COOP_USE_MEAN"] == law_config.USE_MEAN_MEAN,
         "delay_compensation": bool(values["COOP_DELAY_COMP"]),
         "c1": values["ETC_C1_M"] / L_m,
         "c2": values["ETC_C2_M"] / L_m,
@@ -194,3 +197,10 @@ def test_same_state_trigger_decision_in_metres_on_2_and_8_legs(own_error_m, neig
     theta_sigma = store["ETC_THETA"] * store["ETC_SIGMA"]
     assert thresholds_m2[0] == pytest.approx(theta_sigma * neighbour_gap_m ** 2 + store["ETC_EPS0_M2"])
     assert decisions[0] == (own_error_m ** 2 >= thresholds_m2[0])
+
+
+@pytest.mark.parametrize("use_mean, mode, want", [(0, 1, False), (1, 0, True), (2, 0, False), (2, 1, True),
+                                                  (2, 2, True)])
+def test_mean_or_sum_follows_the_parameter_or_the_neighbour_mode(use_mean, mode, want):
+    store = ParamStore(None, {"COOP_USE_MEAN": use_mean})
+    assert law_config.coordination_params(store, 1e-3, DEMO_PATH_LENGTH_M, mode).use_mean is want

@@ -74,10 +74,17 @@ def test_a_slot_with_a_port_in_use_is_skipped(tmp_path):
 
 
 def test_no_free_slot_is_a_clear_error(tmp_path):
-    held = [PortSlot(1, TEST_PORT_BASE, tmp_path) for _ in range(SLOTS)]
-    for s in held:
-        s.__enter__()
+    # Hold every slot this host can give (another program may hold some slot's ports already).
+    held = []
     try:
+        for _ in range(SLOTS):
+            slot = PortSlot(1, TEST_PORT_BASE, tmp_path)
+            slot.__enter__()
+            held.append(slot)
+    except NoFreeSlot:
+        pass
+    try:
+        assert held, "no slot at all could be taken"
         with pytest.raises(NoFreeSlot, match="port slots"), PortSlot(1, TEST_PORT_BASE, tmp_path):
             pass
     finally:

@@ -52,7 +52,8 @@ Decisions and extensions (each a parameter; the registry says which is on by def
   state-dependent trigger) until its first message; with no neighbour heard u_c = 0.
   Before the vehicle's own first broadcast e_i is +inf, so every trigger fires at once.
 
-Graph: undirected and connected (Hung et al. 2019), validated on construction.  The default
+Graph: undirected and connected (Hung et al. 2019), validated on construction, or the heard
+graph (:class:`Coordinator` with ``graph=None``), which follows who is in acoustic range.  The default
 :func:`paper_fig6_graph` is the line 1-2-3 (vehicle 2 talks to 1 and 3): the paper's Fig. 6
 is not in its text, so this topology is an assumption of ours.
 """
@@ -303,6 +304,7 @@ class NeighbourEstimator:
         self._gamma_ref: float | None = None
         self._t_ref_s = 0.0
         self.last_sample_s: float | None = None
+        self.last_received_s: float | None = None
         self.receptions = 0
 
     def receive(self, gamma: float, t_sampled_s: float, t_now_s: float) -> bool:
@@ -323,6 +325,7 @@ class NeighbourEstimator:
         self._gamma_ref = gamma
         self._t_ref_s = t_sampled_s if self.delay_compensation else t_now_s
         self.last_sample_s = t_sampled_s
+        self.last_received_s = t_now_s
         self.receptions += 1
         return True
 
@@ -342,35 +345,66 @@ class Coordinator:
     Use: ``on_receive`` for each MEDUSA_COORD_STATE from another vehicle; ``update`` at the
     control rate for the speed reference; ``wants_to_send`` at the ETC check rate, and when
     it is True broadcast :meth:`broadcast_state` and call ``mark_sent``.
+
+    The neighbours N_i are those of ``graph`` (a fixed graph: the line, or an explicit one),
+    or, with ``graph=None``, every vehicle heard within ``heard_timeout_s`` (the *heard*
+    graph: the acoustic link is a broadcast medium, so whoever is in range is a neighbour).
+    A heard neighbour silent for longer than the timeout leaves N_i at the next look, so no
+    estimate older than that is ever used; it joins again with its next frame.
     """
 
-    def __init__(self, vehicle_id: int, graph: CommGraph, params: CoordinationParams,
-                 trigger: Trigger) -> None:
-        if vehicle_id not in graph.ids:
+    def __init__(self, vehicle_id: int, graph: CommGraph | None, params: CoordinationParams,
+                 trigger: Trigger, heard_timeout_s: float | None = None) -> None:
+        if graph is None:
+            if heard_timeout_s is None or not (math.isfinite(heard_timeout_s) and heard_timeout_s > 0.0):
+                raise ValueError(f"the heard graph needs a finite timeout > 0 s, got {heard_timeout_s!r}")
+        elif vehicle_id not in graph.ids:
             raise ValueError(f"vehicle {vehicle_id} is not in the graph {graph.ids}")
         self.vehicle_id = vehicle_id
         self.graph = graph
+        self.heard_timeout_s = heard_timeout_s if graph is None else None
         self.params = params
         self.trigger = trigger
         self.own = OwnEstimator(params.u_L_per_s)
-        self.neighbours: dict[int, NeighbourEstimator] = {
+        self.neighbours: dict[int, NeighbourEstimator] = {} if graph is None else {
             j: NeighbourEstimator(params.u_L_per_s, params.delay_compensation)
             for j in graph.neighbours(vehicle_id)}
         self.gamma: float | None = None
         self.gamma_time_s = 0.0
         self.last_sent_s: float | None = None
         self.sends = 0
+        self.joins = 0    # heard graph: neighbours that joined (again), and that left
+        self.leaves = 0
 
     def on_receive(self, sender_id: int, gamma: float, t_sampled_s: float, t_now_s: float) -> bool:
         """Apply a neighbour's coordination state; False if ignored (not a neighbour, bad,
         out-of-order or duplicate).  Never raises."""
-        est = self.neighbours.get(sender_id) if type(sender_id) is int else None  # not bool
+        if type(sender_id) is not int:  # not bool either
+            return False
+        est = self.neighbours.get(sender_id)
+        if est is None and self.graph is None and sender_id != self.vehicle_id:
+            candidate = NeighbourEstimator(self.params.u_L_per_s, self.params.delay_compensation)
+            if not candidate.receive(gamma, t_sampled_s, t_now_s):
+                return False
+            self.neighbours[sender_id] = candidate
+            self.joins += 1
+            return True
         if est is None:
             return False  # not a neighbour in the graph: eq. 11 sums over N_i only
         return est.receive(gamma, t_sampled_s, t_now_s)
 
+    def _drop_stale(self, t_s: float) -> None:
+        if self.heard_timeout_s is None:
+            return
+        for j in [j for j, est in self.neighbours.items()
+                  if est.last_received_s is not None and t_s - est.last_received_s > self.heard_timeout_s]:
+            del self.neighbours[j]
+            self.leaves += 1
+
     def neighbour_estimates(self, t_s: float) -> dict[int, float]:
-        """gammahat_ij(t_s) for the neighbours heard from so far."""
+        """gammahat_ij(t_s) for the neighbours heard from so far (heard graph: within the
+        timeout)."""
+        self._drop_stale(t_s)
         out = {}
         for j, est in self.neighbours.items():
             value = est.estimate(t_s)

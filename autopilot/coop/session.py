@@ -8,7 +8,13 @@ when the trigger says so. Every step is logged
 (time, gamma, trigger value h, sent or not), so a test can check that each frame left when
 its trigger function was non-negative.
 
-Reads: parameters COOP_* and ETC_*, the start command, received coordination samples.
+The neighbours (COOP_NBR_MODE): the line (COOP_NBR_MASK, the paper's three-vehicle reading),
+every vehicle heard within COOP_NBR_TOUT_S (the heard graph: with it each event-triggered
+vehicle also broadcasts at least every ETC_MAX_GAP_S, so that silence means gone), or the
+explicit graph the ground uploaded (``upload/coord_graph.txt``, messages.coord_graph).
+
+Reads: parameters COOP_* and ETC_*, the start command, received coordination samples, the
+graph file in explicit mode.
 Writes: frames to the acoustic link, rows to an optional CSV log.
 """
 
@@ -17,6 +23,7 @@ from __future__ import annotations
 import csv
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TextIO
 
 from autopilot import law_config
@@ -24,12 +31,17 @@ from autopilot.coop.coordination import CommGraph, Coordinator, NeighbourEstimat
 from autopilot.coop.triggers import trigger_for_mode
 from autopilot.links.acoustic_link import AcousticLink, CoordSample
 from autopilot.params import ParamStore
+from messages.coord_graph import CoordGraphError, neighbours_of, read_coord_graph
 from messages.dialect import load
 
 mav = load()
 
 US_PER_S = 1_000_000
 MAX_MASK_VEHICLES = 24
+#: COOP_NBR_MODE values.
+NBR_MODE_LINE = 0
+NBR_MODE_HEARD = 1
+NBR_MODE_EXPLICIT = 2
 LOG_COLUMNS = ("t_s", "gamma", "trigger_h", "sent", "speed_ref_m_s", "own_error", "neighbours_heard")
 
 
@@ -47,6 +59,23 @@ def neighbours_from_mask(vehicle_id: int, mask: int, fleet_size_hint: int | None
     return out
 
 
+def explicit_neighbours(vehicle_id: int, graph_file: Path | None) -> list[int]:
+    """This vehicle's neighbours in the uploaded graph file (COOP_NBR_MODE 2); ValueError
+    naming the file when it is missing, malformed or leaves this vehicle alone."""
+    if graph_file is None:
+        raise ValueError("COOP_NBR_MODE 2 (explicit) needs a file system for the graph file")
+    try:
+        edges = read_coord_graph(graph_file)
+    except OSError as exc:
+        raise ValueError(f"COOP_NBR_MODE 2 (explicit): no graph file {graph_file} ({exc.strerror})") from None
+    except CoordGraphError as exc:
+        raise ValueError(f"COOP_NBR_MODE 2 (explicit): {graph_file}: {exc}") from None
+    neighbours = neighbours_of(vehicle_id, edges)
+    if not neighbours:
+        raise ValueError(f"COOP_NBR_MODE 2 (explicit): {graph_file} gives vehicle {vehicle_id} no neighbour")
+    return neighbours
+
+
 @dataclass(frozen=True)
 class CoopCommand:
     start_time_s: float
@@ -58,30 +87,45 @@ class CoopCommand:
 class CoopSession:
     def __init__(self, vehicle_id: int, params: ParamStore, command: CoopCommand, path_length_m: float,
                  cruise_speed_m_s: float, link: AcousticLink, log: TextIO | None = None,
-                 fleet_size_hint: int | None = None) -> None:
+                 fleet_size_hint: int | None = None, graph_file: Path | None = None) -> None:
         u_L = command.formation_speed_per_s
         if u_L == 0.0:
             # The command's "derive it" value: this vehicle's own cruise over its own path.
             # A fleet should send one common u_L (vehicles' paths differ in length).
             u_L = cruise_speed_m_s / path_length_m
-        coord_params = law_config.coordination_params(params, u_L, path_length_m)
-        neighbours = neighbours_from_mask(vehicle_id, params.get_int("COOP_NBR_MASK"), fleet_size_hint)
-        # This vehicle knows only its own links: a star around it is the graph it can check.
-        graph = CommGraph.from_edges([(vehicle_id, j) for j in neighbours], ids=[vehicle_id, *neighbours])
+        mode = params.get_int("COOP_NBR_MODE")
+        coord_params = law_config.coordination_params(params, u_L, path_length_m, mode)
+        graph: CommGraph | None = None
+        heard_timeout_s: float | None = None
+        if mode == NBR_MODE_HEARD:
+            neighbours: list[int] = []   # whoever is heard (the graph follows the acoustic reality)
+            heard_timeout_s = params["COOP_NBR_TOUT_S"]
+            if params["ETC_MAX_GAP_S"] >= heard_timeout_s:
+                raise ValueError(f"ETC_MAX_GAP_S ({params['ETC_MAX_GAP_S']:g} s) must be below COOP_NBR_TOUT_S "
+                                 f"({heard_timeout_s:g} s), or neighbours would drop a silent vehicle")
+        else:
+            if mode == NBR_MODE_EXPLICIT:
+                neighbours = explicit_neighbours(vehicle_id, graph_file)
+            else:
+                neighbours = neighbours_from_mask(vehicle_id, params.get_int("COOP_NBR_MASK"), fleet_size_hint)
+            # This vehicle knows only its own links: a star around it is the graph it can check.
+            graph = CommGraph.from_edges([(vehicle_id, j) for j in neighbours], ids=[vehicle_id, *neighbours])
         # The minimum gap guards the event triggers against bursts the modem cannot carry;
         # the periodic and continuous baselines send at their own rate by definition.
         event_triggered = command.comms_mode in (mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED,
                                                  mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED)
         trigger = trigger_for_mode(
             command.comms_mode, command.start_time_s, periodic_rate_hz=command.periodic_rate_hz,
-            n_neighbours=len(neighbours), min_inter_event_s=params["ETC_MIN_GAP_S"] if event_triggered else 0.0,
+            n_neighbours=None if graph is None else len(neighbours),
+            min_inter_event_s=params["ETC_MIN_GAP_S"] if event_triggered else 0.0,
+            max_inter_event_s=params["ETC_MAX_GAP_S"] if graph is None else math.inf,
             time_template=law_config.time_trigger_template(params, path_length_m),
             state_template=law_config.state_trigger_template(params, path_length_m))
         self.command = command
         self.u_L_per_s = u_L
         self.path_length_m = path_length_m
-        self.neighbours = neighbours
-        self.coordinator = Coordinator(vehicle_id, graph, coord_params, trigger)
+        self.neighbours = neighbours    # of a fixed graph; the heard graph's are the coordinator's
+        self.coordinator = Coordinator(vehicle_id, graph, coord_params, trigger, heard_timeout_s)
         self.link = link
         self.received = 0
         self.ignored = 0

@@ -92,11 +92,17 @@ class Trigger:
 
     start_time_s: float
     min_inter_event_s: float
+    #: Longest silence: at least one broadcast this often however small h is (inf: none).
+    #: The heard graph needs it, since a neighbour not heard for a while leaves it.
+    max_inter_event_s: float = math.inf
 
     def __post_init__(self) -> None:
         owner = type(self).__name__
         _check(owner, "start_time_s", self.start_time_s)
         _check(owner, "min_inter_event_s", self.min_inter_event_s)
+        if not (self.max_inter_event_s > 0.0 and self.max_inter_event_s >= self.min_inter_event_s):
+            raise ValueError(f"{owner}.max_inter_event_s must be > 0 and >= min_inter_event_s, "
+                             f"got {self.max_inter_event_s!r}")
 
     def value(self, t_s: float, state: TriggerState) -> float:
         """The triggering function h(t); the vehicle sends when h >= 0."""
@@ -108,6 +114,8 @@ class Trigger:
         last = state.last_sent_s
         if last is not None and (t_s <= last or t_s - last < self.min_inter_event_s - TIME_TOLERANCE_S):
             return False
+        if last is not None and t_s - last >= self.max_inter_event_s - TIME_TOLERANCE_S:
+            return True  # the keep-alive
         return self.value(t_s, state) >= 0.0  # False for a nan h: never send on garbage
 
 
@@ -203,13 +211,16 @@ class StateTrigger(Trigger):
     """Eq. 15: h = e_i^2 - (theta_i sigma / sigma_i sum_j (gammahat_i - gammahat_ij)^2 + eps0)."""
 
     params: StateTriggerParams
-    sigma_i: float
+    #: sigma_i: a fixed graph's degree; None: the neighbours heard now (the heard graph, whose
+    #: degree changes as vehicles join and leave), so the threshold scales with the sum.
+    sigma_i: float | None
 
     def __post_init__(self) -> None:
         super().__post_init__()
         if not isinstance(self.params, StateTriggerParams):
             raise ValueError(f"StateTrigger.params must be StateTriggerParams, got {self.params!r}")
-        _check(type(self).__name__, "sigma_i", self.sigma_i, low_open=True)
+        if self.sigma_i is not None:
+            _check(type(self).__name__, "sigma_i", self.sigma_i, low_open=True)
 
     def threshold(self, state: TriggerState) -> float:
         """theta_i sigma / sigma_i sum_j (gammahat_i - gammahat_ij)^2 + eps0 (gamma^2)."""
@@ -217,36 +228,44 @@ class StateTrigger(Trigger):
         if state.own_estimate is None:
             return p.eps0  # never sent: gammahat_i does not exist yet (and e_i = inf)
         spread = sum((state.own_estimate - g) ** 2 for g in state.neighbour_estimates)
-        return p.theta_i * p.sigma / self.sigma_i * spread + p.eps0
+        sigma_i = self.sigma_i if self.sigma_i is not None else \
+            float(len(state.neighbour_estimates) or LONE_VEHICLE_SIGMA_I)
+        return p.theta_i * p.sigma / sigma_i * spread + p.eps0
 
     def value(self, t_s: float, state: TriggerState) -> float:
         return state.own_error ** 2 - self.threshold(state)
 
 
-def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float, n_neighbours: int,
+def trigger_for_mode(mode: int, start_time_s: float, *, periodic_rate_hz: float, n_neighbours: int | None,
                      min_inter_event_s: float, time_template: TimeTriggerParams,
-                     state_template: StateTriggerParams) -> Trigger:
+                     state_template: StateTriggerParams, max_inter_event_s: float = math.inf) -> Trigger:
     """The trigger of a MEDUSA_COMMS_MODE (param3 of MAV_CMD_MEDUSA_COOP_START).
 
     The templates give the time- and state-dependent parameters (built from the registry
     by `autopilot.law_config`); the start time and minimum inter-event time are set here,
     and the state trigger's sigma_i is set to the number of neighbours (LONE_VEHICLE_SIGMA_I
-    for a vehicle without neighbours, whose sum is empty anyway).  periodic_rate_hz is read
+    for a vehicle without neighbours, whose sum is empty anyway), or, for n_neighbours None
+    (the heard graph), to the number heard at each check. max_inter_event_s (the heard
+    graph's keep-alive) applies to the two event triggers.  periodic_rate_hz is read
     by the periodic mode only.  ValueError for an unknown mode or a bad parameter (e.g.
     rate 0 Hz).
     """
     common = {"start_time_s": start_time_s, "min_inter_event_s": min_inter_event_s}
+    # the keep-alive is for the event triggers: the baselines send at their own rate anyway
+    event = {**common, "max_inter_event_s": max_inter_event_s}
     if mode == mav.MEDUSA_COMMS_MODE_CONTINUOUS:
         return ContinuousTrigger(**common)
     if mode == mav.MEDUSA_COMMS_MODE_PERIODIC:
         return PeriodicTrigger(rate_hz=periodic_rate_hz, **common)
     if mode == mav.MEDUSA_COMMS_MODE_TIME_TRIGGERED:
-        return TimeTrigger(params=time_template, **common)
+        return TimeTrigger(params=time_template, **event)
     if mode == mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED:
+        if n_neighbours is None:
+            return StateTrigger(params=state_template, sigma_i=None, **event)
         if isinstance(n_neighbours, bool) or not isinstance(n_neighbours, int) or n_neighbours < 0:
             raise ValueError(f"n_neighbours must be an integer >= 0, got {n_neighbours!r}")
         sigma_i = float(n_neighbours) if n_neighbours else LONE_VEHICLE_SIGMA_I
-        return StateTrigger(params=state_template, sigma_i=sigma_i, **common)
+        return StateTrigger(params=state_template, sigma_i=sigma_i, **event)
     raise ValueError(f"unknown MEDUSA_COMMS_MODE {mode!r}")
 
 

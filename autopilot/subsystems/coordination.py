@@ -8,7 +8,8 @@ Coordination frames from neighbours reach the session whether or not the mission
 so its estimates of them are current when the start comes; without a session they are
 still parsed, so the modem's counters stay right.
 
-Reads: the acoustic modem's receptions and status (each tick). Writes: frames for the
+Reads: the acoustic modem's receptions and status (each tick); at a cooperative start in
+explicit neighbour mode, the graph file the ground uploaded (``graph_file``). Writes: frames for the
 modem (`take_modem_frames`), the session's CSV log.
 Rate: ETC_CHECK_HZ for the trigger check; the control rate for the speed reference.
 Parameters: COOP_*, ETC_* (through the session and law_config), SYSID_THISMAV.
@@ -17,6 +18,7 @@ Parameters: COOP_*, ETC_* (through the session and law_config), SYSID_THISMAV.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol, TextIO
 
 from autopilot.coop.session import CoopCommand, CoopSession
@@ -40,8 +42,9 @@ class CoordinationStatus:
 
 class Coordination:
     def __init__(self, params: ParamStore, link: AcousticLink, mission: MissionRunning,
-                 log: TextIO | None = None) -> None:
+                 log: TextIO | None = None, graph_file: Path | None = None) -> None:
         self._params = params
+        self._graph_file = graph_file
         self._link = link
         self._mission = mission
         self._log = log
@@ -50,7 +53,7 @@ class Coordination:
     def begin(self, command: CoopCommand, path_length_m: float, cruise_speed_m_s: float) -> None:
         """A new session for ``command`` (ValueError for parameters it refuses: the old one stays)."""
         session = CoopSession(self._params.get_int("SYSID_THISMAV"), self._params, command, path_length_m,
-                              cruise_speed_m_s, self._link, self._log)
+                              cruise_speed_m_s, self._link, self._log, graph_file=self._graph_file)
         self.end()
         self._session = session
 
