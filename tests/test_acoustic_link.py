@@ -7,8 +7,11 @@ import math
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as apm
 
-from autopilot.links.acoustic_link import COORD_FRAME_MAX_BYTES, AcousticLink, mav
+from autopilot.links.acoustic_link import COORD_FRAME_MAX_BYTES, SIGNED_COORD_FRAME_MAX_BYTES, AcousticLink, mav
+from autopilot.links.acoustic_signing import signing_ticks
+from autopilot.mavlink.endpoint import SIGNING_SIM_EPOCH_TICKS
 from messages import lockstep as ls
+from messages.coord_reject import COORD_REJECT_REASONS
 
 
 def frame_from(sender: int, gamma: float, t_us: int) -> bytes:
@@ -62,3 +65,73 @@ def test_outbox_is_taken_once():
     link.send_coord_state(0.2, 100_000)
     assert len(link.take_outbox()) == 2
     assert link.take_outbox() == ()
+
+
+# ------------------------------------------------------------------ signing
+KEY = bytes(range(32))
+OTHER_KEY = bytes(range(1, 33))
+
+
+def signed_frame(sender: int, gamma: float, t_us: int, key: bytes = KEY) -> bytes:
+    return AcousticLink(sender, key).send_coord_state(gamma, t_us)
+
+
+def test_a_signed_frame_is_33_bytes_on_the_senders_link_with_its_clock():
+    f = signed_frame(3, 0.5, 12_345_670)
+    assert len(f) == 33 and len(f) <= SIGNED_COORD_FRAME_MAX_BYTES
+    assert f[2] & mav.MAVLINK_IFLAG_SIGNED and f[-13] == 3                    # link id = system id
+    stamp = int.from_bytes(f[-12:-6], "little")
+    assert stamp == signing_ticks(12_345_670) == SIGNING_SIM_EPOCH_TICKS + 1_234_567
+
+
+def test_signed_timestamps_move_forward_even_for_the_same_instant():
+    link = AcousticLink(1, KEY)
+    stamps = [int.from_bytes(link.send_coord_state(0.1, t)[-12:-6], "little") for t in (0, 0, 5, 1_000_000)]
+    assert stamps == sorted(set(stamps)) and stamps[-1] == signing_ticks(1_000_000)
+
+
+def test_a_validly_signed_frame_is_accepted_and_a_replay_of_it_is_not():
+    link = AcousticLink(2, KEY)
+    f = signed_frame(3, 0.5, 1_000_000)
+    assert link.receive(ls.ModemRx(1_500_000, f)).gamma == 0.5
+    assert link.receive(ls.ModemRx(2_000_000, f)) is None
+    older = signed_frame(3, 0.4, 900_000)       # signed right, but older than the one accepted
+    assert link.receive(ls.ModemRx(2_100_000, older)) is None
+    assert link.rx_rejected == {"replayed": 2} and link.rx_frames == 1
+    assert link.receive(ls.ModemRx(3_000_000, signed_frame(3, 0.75, 2_000_000))).gamma == 0.75
+
+
+@pytest.mark.parametrize("data, reason", [
+    (GOOD, "unsigned"),
+    (signed_frame(3, 0.5, 1_000_000, OTHER_KEY), "bad_signature"),
+    (signed_frame(3, 0.5, 1_000_000)[:-1] + b"\x00", "bad_signature"),
+])
+def test_with_a_key_unsigned_and_wrongly_signed_frames_are_refused(data, reason):
+    link = AcousticLink(2, KEY)
+    assert link.receive(ls.ModemRx(2_000_000, data)) is None
+    assert link.rx_rejected == {reason: 1} and link.rx_frames == 0
+
+
+def test_a_forged_timestamp_far_ahead_does_not_lock_the_real_sender_out():
+    link = AcousticLink(2, KEY)
+    forged = bytearray(signed_frame(3, 0.9, 500_000_000, OTHER_KEY))
+    assert link.receive(ls.ModemRx(1_000_000, bytes(forged))) is None
+    assert link.receive(ls.ModemRx(1_500_000, signed_frame(3, 0.5, 1_000_000))) is not None
+
+
+def test_a_first_frame_more_than_a_minute_old_is_a_replay():
+    link = AcousticLink(2, KEY)
+    old = signed_frame(3, 0.5, 1_000_000)
+    assert link.receive(ls.ModemRx(62_000_000, old)) is None and link.rx_rejected == {"replayed": 1}
+
+
+def test_rejected_counts_follow_the_declared_reasons():
+    link = AcousticLink(2, KEY)
+    link.receive(ls.ModemRx(2_000_000, GOOD))
+    link.receive(ls.ModemRx(2_000_000, _bad_crc(GOOD)))
+    counts = dict(zip(COORD_REJECT_REASONS, link.rejected_counts(), strict=True))
+    assert counts["unsigned"] == 1 and counts["bad_crc"] == 1 and sum(counts.values()) == 2
+
+
+def test_a_vehicle_without_a_key_still_reads_signed_frames():
+    assert AcousticLink(2).receive(ls.ModemRx(2_000_000, signed_frame(3, 0.5, 1_000_000))).gamma == 0.5

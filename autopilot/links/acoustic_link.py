@@ -8,8 +8,16 @@ MEDUSA_COORD_STATE frame from another vehicle (bad CRC, an id from a foreign dia
 length that does not match, trailing bytes, a non-finite gamma, our own echo) is dropped and
 counted by reason, never acted on.
 
+With the fleet's acoustic signing key (``signing``, autopilot/links/acoustic_signing.py) every
+frame sent is MAVLink 2 signed (33 bytes instead of 20), and a reception is accepted only if
+it is validly signed with that key and newer than the last one from its sender: unsigned,
+wrongly signed and replayed frames are counted under their own reasons. The reasons are
+declared once in messages/coord_reject.py; the lockstep belief carries their counts to the
+run's report.json.
+
 Reads: modem receptions (messages.lockstep.ModemRx). Writes: frames for the modem (`take_outbox`).
-Parameters: the system id (the MAVLink header carries the sender, so the message does not).
+Parameters: the system id (the MAVLink header carries the sender, so the message does not),
+the acoustic signing key (None: unsigned, as before).
 """
 
 from __future__ import annotations
@@ -18,7 +26,9 @@ import math
 from collections import Counter
 from dataclasses import dataclass
 
+from autopilot.links.acoustic_signing import SIGNATURE_BLOCK_BYTES, CoordSigning
 from messages import lockstep as ls
+from messages.coord_reject import COORD_REJECT_REASONS
 from messages.dialect import load
 
 mav = load()
@@ -27,8 +37,9 @@ US_PER_S = 1_000_000
 US_PER_MS = 1000
 #: Largest coordination frame the acoustic link allows, in bytes. One unsigned MEDUSA_COORD_STATE
 #: MAVLink 2 frame is 20 bytes; the cap sits well under the modem's 64-byte frame so that each
-#: coordination broadcast keeps its airtime short.
+#: coordination broadcast keeps its airtime short. A signed frame adds the signature block.
 COORD_FRAME_MAX_BYTES = 21
+SIGNED_COORD_FRAME_MAX_BYTES = COORD_FRAME_MAX_BYTES + SIGNATURE_BLOCK_BYTES
 UINT32_MODULUS = 1 << 32
 
 
@@ -41,9 +52,12 @@ class CoordSample:
 
 
 class AcousticLink:
-    def __init__(self, system_id: int) -> None:
+    def __init__(self, system_id: int, signing_key: bytes | None = None) -> None:
         self.system_id = system_id
         self._packer = mav.MAVLink(None, srcSystem=system_id, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+        # Link id per vehicle: its system id, so every sender's stream is its own.
+        self._signing = CoordSigning(signing_key, system_id) if signing_key is not None else None
+        self._frame_max_bytes = SIGNED_COORD_FRAME_MAX_BYTES if self._signing else COORD_FRAME_MAX_BYTES
         self._outbox: list[bytes] = []
         self.tx_frames = 0
         self.rx_frames = 0
@@ -54,12 +68,18 @@ class AcousticLink:
     def send_coord_state(self, gamma: float, t_us: int) -> bytes:
         """Queue one MEDUSA_COORD_STATE for the modem; returns the frame."""
         time_boot_ms = (t_us // US_PER_MS) % UINT32_MODULUS
+        if self._signing is not None:
+            self._signing.prepare(self._packer, t_us)
         frame = bytes(mav.MAVLink_medusa_coord_state_message(time_boot_ms, gamma).pack(self._packer))
-        if len(frame) > COORD_FRAME_MAX_BYTES:  # the dialect fixes the size; this guards the cap
+        if len(frame) > self._frame_max_bytes:  # the dialect fixes the size; this guards the cap
             raise AssertionError(f"MEDUSA_COORD_STATE frame is {len(frame)} bytes")
         self._outbox.append(frame)
         self.tx_frames += 1
         return frame
+
+    def rejected_counts(self) -> tuple[int, ...]:
+        """The refusals by reason, in the order of messages.coord_reject (for the lockstep belief)."""
+        return tuple(self.rx_rejected[r] for r in COORD_REJECT_REASONS)
 
     def take_outbox(self) -> tuple[bytes, ...]:
         out, self._outbox = tuple(self._outbox), []
@@ -69,6 +89,8 @@ class AcousticLink:
     def receive(self, rx: ls.ModemRx) -> CoordSample | None:
         """The coordination sample in one modem reception, or None (rejected and counted)."""
         reason, msg = self._parse(rx.data)
+        if reason is None and self._signing is not None:
+            reason = self._signing.check(rx.data, msg.get_srcSystem(), msg.get_srcComponent(), rx.rx_t_us)
         if reason is not None:
             self.rx_rejected[reason] += 1
             return None
