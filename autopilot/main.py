@@ -110,6 +110,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--no-mavlink", action="store_true", help="run without a ground link")
     ap.add_argument("--signing-key", default=None, metavar="HEX|FILE",
                     help="MAVLink 2 signing key: 64 hex digits, or a file holding them")
+    ap.add_argument("--acoustic-signing-key", default=None, metavar="HEX|FILE",
+                    help="the fleet's MAVLink 2 signing key on the acoustic link (coordination frames): "
+                         "64 hex digits, or a file holding them")
     ap.add_argument("--tlog", type=Path, default=None, help="record the ground link in this .tlog file")
     ap.add_argument("--coop-log", type=Path, default=None,
                     help="CSV of every coordination step (gamma, trigger value, broadcasts)")
@@ -165,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
         origin = GeodeticOrigin(*(float(x) for x in args.origin.split(","))) if args.origin else DEFAULT_ORIGIN
         mission_items = read_wpl(args.mission) if args.mission is not None else None
         signing_key = read_signing_key(args.signing_key)
+        acoustic_signing_key = read_signing_key(args.acoustic_signing_key)
         gcs_address = _address(args.gcs)
         extra_subsystems = []
         recorder = None
@@ -190,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"autopilot {args.vehicle_id}: FTP root {args.fs_root}: {exc}", file=sys.stderr)
             bus.shutdown()
             return 2
-    vehicle = Vehicle(params, can_port, AcousticLink(args.vehicle_id), coop_log, extra_subsystems, bulk=bulk,
+    acoustic = AcousticLink(args.vehicle_id, acoustic_signing_key)
+    vehicle = Vehicle(params, can_port, acoustic, coop_log, extra_subsystems, bulk=bulk,
                       fs_root=args.fs_root, origin=origin)
     ground = None
     try:

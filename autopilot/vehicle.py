@@ -244,4 +244,5 @@ def belief(status: VehicleStatus) -> ls.Belief:
         resumes=status.bulk.resumes,
         optical_partner=status.optical.partner_id,
         align_state=status.optical.align_state,
+        coord_rejected=status.coordination.rx_rejected_by_reason,
     )

@@ -20,7 +20,7 @@ FRAME_REASONS = ("not_mavlink2", "malformed", "wrong_length", "foreign_dialect",
 COORD_REJECT_REASONS = SIGNING_REASONS + FRAME_REASONS
 
 
+
 def counts_by_reason(counts: tuple[int, ...]) -> dict[str, int]:
-    """The lockstep record's counts as {reason: count}, every reason present (0 if none)."""
-    padded = tuple(counts) + (0,) * (len(COORD_REJECT_REASONS) - len(counts))
-    return dict(zip(COORD_REJECT_REASONS, padded[:len(COORD_REJECT_REASONS)], strict=True))
+    """The lockstep record's counts (one per reason, in order) as {reason: count}."""
+    return dict(zip(COORD_REJECT_REASONS, counts, strict=True))

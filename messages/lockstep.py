@@ -16,8 +16,9 @@ Frames are length-prefixed: u32 little-endian payload length, then a payload who
 first byte is the frame type.
 
 The DONE frame also carries a small "belief" record (the autopilot's navigation
-estimate and mission progress, and of the optical link: its partner, its alignment state
-and its bulk-transfer counters). It is SITL instrumentation for the run log only: a
+estimate and mission progress; of the optical link its partner, its alignment state and
+its bulk-transfer counters; of the acoustic link the coordination frames it refused, by
+reason). It is SITL instrumentation for the run log only: a
 real vehicle reports the same through MAVLink telemetry.
 
 Modems travel like serial ports between the vehicle and its modem: TICK carries what each
@@ -34,7 +35,9 @@ import struct
 from dataclasses import dataclass
 from typing import ClassVar
 
-PROTOCOL_VERSION = 3
+from messages.coord_reject import COORD_REJECT_REASONS
+
+PROTOCOL_VERSION = 4
 
 FRAME_HELLO = 1
 FRAME_TICK = 2
@@ -55,6 +58,9 @@ _BELIEF = struct.Struct("<dddddddB")
 # belief, optical part: partner id, alignment state, files completed, bytes delivered,
 # bytes corrupted, bytes lost, resumes
 _BELIEF_OPTICAL = struct.Struct("<BBIQQQI")
+# belief, acoustic part: coordination receptions refused, one count per reason of
+# messages.coord_reject, in its order
+_BELIEF_COORD_REJECTED = struct.Struct("<" + "I" * len(COORD_REJECT_REASONS))
 _BYE = struct.Struct("<B")
 # Acoustic modem, carried like a serial port between the vehicle and its modem:
 # TICK: count of received frames, each (reception time us, length) + bytes, then the modem status
@@ -223,6 +229,9 @@ class Belief:
     bytes_corrupted: int = 0
     bytes_lost: int = 0
     resumes: int = 0
+    # Acoustic link: coordination receptions refused since boot, one count per reason of
+    # messages.coord_reject, in its order.
+    coord_rejected: tuple[int, ...] = (0,) * len(COORD_REJECT_REASONS)
 
 
 @dataclass(frozen=True)
@@ -273,6 +282,13 @@ def _pack_belief_optical(b: Belief) -> bytes:
         raise ValueError(f"belief's optical fields do not fit the lockstep record: {exc}") from None
 
 
+def _pack_belief_coord(b: Belief) -> bytes:
+    try:
+        return _BELIEF_COORD_REJECTED.pack(*b.coord_rejected)
+    except struct.error as exc:
+        raise ValueError(f"belief's coord_rejected does not fit the lockstep record: {exc}") from None
+
+
 def _pack_modem_tx(frames: tuple[bytes, ...]) -> bytes:
     return _COUNT.pack(len(frames)) + b"".join(_MODEM_TX.pack(_checked_len(f)) + f for f in frames)
 
@@ -290,6 +306,7 @@ def encode_done(d: Done) -> bytes:
         + _BELIEF.pack(b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.path_length_m, b.cross_track_m,
                        b.mission_state)
         + _pack_belief_optical(b)
+        + _pack_belief_coord(b)
         + _pack_modem_tx(d.modem_tx)
         + _pack_modem_tx(d.optical_tx)
     )
@@ -334,8 +351,11 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
             pos = _DONE.size
             belief_fields = _BELIEF.unpack_from(payload, pos)
             pos += _BELIEF.size
-            belief = Belief(*belief_fields, *_BELIEF_OPTICAL.unpack_from(payload, pos))
+            optical_fields = _BELIEF_OPTICAL.unpack_from(payload, pos)
             pos += _BELIEF_OPTICAL.size
+            coord_rejected = _BELIEF_COORD_REJECTED.unpack_from(payload, pos)
+            pos += _BELIEF_COORD_REJECTED.size
+            belief = Belief(*belief_fields, *optical_fields, coord_rejected=coord_rejected)
             tx, pos = _unpack_modem_tx(payload, pos)
             optical_tx, pos = _unpack_modem_tx(payload, pos)
             if pos != len(payload):

@@ -119,6 +119,14 @@ def initial_states(scenario: Scenario, paths: list[ReferencePath]) -> np.ndarray
     return states
 
 
+def _key_file(path: FsPath, key_hex: str) -> FsPath:
+    """A key file only its owner reads, written once per run folder."""
+    if not path.exists():
+        path.touch(mode=0o600)
+        path.write_text(key_hex + "\n")
+    return path
+
+
 def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir: FsPath,
                     mission: FsPath | None) -> autopilot_process.AutopilotProcess | subprocess.Popen:
     cmd = [
@@ -134,11 +142,10 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir:
             "--tlog", str(out_dir / f"vehicle_{vehicle_id}.tlog"),
             "--coop-log", str(out_dir / f"vehicle_{vehicle_id}_coord.csv")]
     if scenario.signing_key_hex:
-        key_file = out_dir / "signing.key"
-        if not key_file.exists():
-            key_file.touch(mode=0o600)
-            key_file.write_text(scenario.signing_key_hex + "\n")
-        cmd += ["--signing-key", str(key_file)]
+        cmd += ["--signing-key", str(_key_file(out_dir / "signing.key", scenario.signing_key_hex))]
+    if scenario.acoustic_signing_key_hex:
+        cmd += ["--acoustic-signing-key", str(_key_file(out_dir / "acoustic_signing.key",
+                                                         scenario.acoustic_signing_key_hex))]
     if mission is not None:
         cmd += ["--mission", str(mission)]
     fs_root = out_dir / f"vehicle_{vehicle_id}_fs"

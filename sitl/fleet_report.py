@@ -14,7 +14,8 @@ peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms,
 (coordination summary; separation: min_separation_m with min_separation_t_s and
 min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_m_s}, from
 sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
-and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic);
+and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic, and
+coord_rejected: the coordination frames the vehicle refused, by reason of messages.coord_reject);
 with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk).
 """
 
@@ -28,6 +29,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from messages import lockstep as ls
+from messages.coord_reject import counts_by_reason
 from messages.units import US_PER_S
 from sitl.acoustic.network import AcousticNetwork
 from sitl.path_geometry import ReferencePath
@@ -111,6 +113,8 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
             "can_frames": run_log.can_frames[i],
             "can_rejected": dict(w.vbus[i].decoder.rejected),
             "contacts": w.separation.contacts_per_vehicle[i],
+            # the autopilot's own count of coordination frames it refused (its last belief)
+            "coord_rejected": counts_by_reason(ap.belief.coord_rejected if ap else ls.Belief().coord_rejected),
             **acoustic.vehicle_metrics(i, w.t_s),
         }
     return {

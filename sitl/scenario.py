@@ -94,6 +94,9 @@ class Scenario:
     mavlink_port_base: int = MAVLINK_PORT_BASE  # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
     gcs_port: int = GCS_PORT         # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
     signing_key_hex: str = ""        # 64 hex digits: every vehicle signs and requires signed writes
+    # 64 hex digits, the fleet's key on the acoustic link: every MEDUSA_COORD_STATE is signed
+    # and only validly signed, fresh ones are acted on
+    acoustic_signing_key_hex: str = ""
     # Cooperative path following: how vehicles decide to broadcast gamma over the acoustic
     # link: "continuous" (ideal exchange, every control step, no channel), "periodic:HZ",
     # "time" (eq. 14) or "state" (eq. 15).
@@ -212,11 +215,12 @@ class Scenario:
             raise ValueError("mavlink_port_base out of range")
         if not (self.gcs_port == 0 or UNPRIVILEGED_PORT_MIN <= self.gcs_port <= PORT_MAX):
             raise ValueError(f"gcs_port must be 0 (off) or a port {UNPRIVILEGED_PORT_MIN}..{PORT_MAX}")
-        if self.signing_key_hex:
-            try:
-                signing_key_from_hex(self.signing_key_hex)
-            except SigningKeyError as exc:
-                raise ValueError(f"signing_key_hex: {exc}") from None
+        for key_name in ("signing_key_hex", "acoustic_signing_key_hex"):
+            if getattr(self, key_name):
+                try:
+                    signing_key_from_hex(getattr(self, key_name))
+                except SigningKeyError as exc:
+                    raise ValueError(f"{key_name}: {exc}") from None
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")

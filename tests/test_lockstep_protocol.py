@@ -7,6 +7,7 @@ import struct
 import pytest
 
 from messages import lockstep as ls
+from messages.coord_reject import COORD_REJECT_REASONS, counts_by_reason
 
 
 def roundtrip(frame: bytes):
@@ -144,3 +145,13 @@ def test_framed_socket_reassembles_split_frames():
     a.close()
     with pytest.raises(ls.PeerClosed):
         fb.recv()
+
+
+def test_done_carries_the_coordination_refusals_by_reason():
+    counts = tuple(range(1, len(COORD_REJECT_REASONS) + 1))
+    d = roundtrip(ls.encode_done(ls.Done(7, 1, ls.Belief(coord_rejected=counts))))
+    assert counts_by_reason(d.belief.coord_rejected)["replayed"] == 1 + COORD_REJECT_REASONS.index("replayed")
+    assert ls.Belief().coord_rejected == (0,) * len(COORD_REJECT_REASONS)
+    for bad in ((1, 2), (-1,) * len(COORD_REJECT_REASONS)):
+        with pytest.raises(ValueError, match="coord_rejected"):
+            ls.encode_done(ls.Done(1, 1, ls.Belief(coord_rejected=bad)))

@@ -93,3 +93,11 @@ def test_a_scenario_checks_its_key_with_the_same_parser() -> None:
     assert Scenario(signing_key_hex=KEY.hex()).validate().signing_key_hex == KEY.hex()
     with pytest.raises(ValueError, match="signing_key_hex: a signing key is 64 hex digits"):
         Scenario(signing_key_hex="00" * (SIGNING_KEY_BYTES - 1)).validate()
+
+
+def test_the_scenario_checks_the_acoustic_fleet_key_too() -> None:
+    from sitl.scenario import Scenario
+
+    assert Scenario(acoustic_signing_key_hex=KEY.hex()).validate().acoustic_signing_key_hex == KEY.hex()
+    with pytest.raises(ValueError, match="acoustic_signing_key_hex: a signing key is 64 hex digits"):
+        Scenario(acoustic_signing_key_hex="zz" * SIGNING_KEY_BYTES).validate()

@@ -36,6 +36,7 @@ class CoordinationStatus:
     modem: ls.ModemStatus          # the modem's own report (queue, sent, dropped)
     rx_frames: int                 # coordination frames accepted from neighbours
     rx_rejected: int               # receptions refused (bad frames, own echoes, ...)
+    rx_rejected_by_reason: tuple[int, ...] = ()  # the same per reason of messages.coord_reject
 
 
 class Coordination:
@@ -84,7 +85,7 @@ class Coordination:
     def status(self) -> CoordinationStatus:
         link = self._link
         return CoordinationStatus(self._session is not None, link.modem_status, link.rx_frames,
-                                  sum(link.rx_rejected.values()))
+                                  sum(link.rx_rejected.values()), link.rejected_counts())
 
     # ------------------------------------------------------------ Subsystem
     def tasks(self) -> list[Task]:
