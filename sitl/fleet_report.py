@@ -16,7 +16,8 @@ min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_
 sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
 and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic, and
 coord_rejected: the coordination frames the vehicle refused, by reason of messages.coord_reject);
-with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk).
+with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk);
+with attackers, spoof (per [[spoof]] entry: as_vehicle, forged, transmitted).
 """
 
 from __future__ import annotations
@@ -131,6 +132,7 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "fleet": {**run_log.coordination.summary(), **w.separation.summary()},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
+        **({"spoof": acoustic.spoof_metrics()} if acoustic.spoofers else {}),
     }
 
 

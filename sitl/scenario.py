@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,7 @@ from messages.optical_plan import OpticalPlanError, PlanEntry, parse_optical_pla
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
 from messages.signing_key import SigningKeyError, signing_key_from_hex
 from sitl.acoustic.medium import AcousticParams
+from sitl.acoustic.spoofer import SpoofSpec
 from sitl.devices.acoustic_modem import ModemParams
 from sitl.devices.esc import EscParams
 from sitl.devices.nav_sensors import NavSensorParams
@@ -112,6 +113,9 @@ class Scenario:
     esc: EscParams = EscParams()
     starts: tuple[VehicleStart, ...] = ()
     faults: tuple[FaultSpec, ...] = ()
+    # Attackers in the water (sitl/acoustic/spoofer.py): each an extra modem that forges
+    # MEDUSA_COORD_STATE in a vehicle's name on a schedule
+    spoof: tuple[SpoofSpec, ...] = ()
     autopilot_params: dict[str, float] = field(default_factory=dict)
     acoustic: AcousticParams = AcousticParams()
     modem: ModemParams = ModemParams()
@@ -224,6 +228,12 @@ class Scenario:
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
+        for k, sp in enumerate(self.spoof, start=1):
+            if not isinstance(sp, SpoofSpec):
+                raise ValueError(f"[[spoof]] #{k} must be a table of {[f.name for f in fields(SpoofSpec)]}")
+            if sp.as_vehicle > self.vehicles:
+                raise ValueError(f"[[spoof]] #{k}: as_vehicle = {sp.as_vehicle} is not a vehicle of this fleet "
+                                 f"(1..{self.vehicles})")
         if not isinstance(self.stop_on_contact, bool):
             raise ValueError(f"stop_on_contact must be true or false, got {self.stop_on_contact!r}")
         self._check_separation()
@@ -278,6 +288,8 @@ def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
             kwargs[key] = tuple(_build(VehicleStart, v, "[[starts]]") for v in value)
         elif key == "faults":
             kwargs[key] = tuple(_build(FaultSpec, v, "[[faults]]") for v in value)
+        elif key == "spoof":
+            kwargs[key] = _spoof_table(value)
         elif key == "formation_offsets_m":
             kwargs[key] = tuple(float(v) for v in value)
         elif key == "speedup":
@@ -289,6 +301,20 @@ def load_scenario(path: Path | None = None, **overrides: Any) -> Scenario:
     if "coop_start_s" in explicit:
         scenario = replace(scenario, coop_start_fixed=True)
     return fit_formation(scenario, explicit).validate()
+
+
+def _spoof_table(value: Any) -> tuple[SpoofSpec, ...]:
+    """The ``[[spoof]]`` array of tables, each entry checked, named by its place if wrong."""
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise ValueError("spoof must be an array of tables: [[spoof]] as_vehicle = 2, from_s = 200, ...")
+    required = {f.name for f in fields(SpoofSpec) if f.default is MISSING}
+    specs = []
+    for k, table in enumerate(value, start=1):
+        missing = required - set(table)
+        if missing:
+            raise ValueError(f"[[spoof]] #{k}: missing key(s) {sorted(missing)}")
+        specs.append(_build(SpoofSpec, table, f"[[spoof]] #{k}"))
+    return tuple(specs)
 
 
 def _key_names(table: dict[str, Any]) -> set[str]:

@@ -56,6 +56,7 @@ import numpy as np
 from messages import dronecan as codec
 from messages import lockstep as ls
 from sitl.acoustic.network import AcousticNetwork
+from sitl.acoustic.spoofer import Spoofer
 from sitl.devices.esc import EscNode
 from sitl.devices.nav_sensors import NavSensorSuite, lockstep_sample
 from sitl.devices.pan_servo import PanServoNode
@@ -120,6 +121,14 @@ class VehicleBus:
     log_backlog: list[can.Message] = field(default_factory=list)
 
 
+def spoofers(scenario: Scenario, start_positions_ne_m: np.ndarray) -> list[tuple[Spoofer, tuple[float, float]]]:
+    """The scenario's attackers with their modems' positions; one left unplaced sits where
+    the fleet starts (the middle of the vehicles' start positions)."""
+    centre_n_m, centre_e_m = (float(v) for v in start_positions_ne_m.mean(axis=0))
+    return [(Spoofer(sp), (centre_n_m if sp.north_m is None else sp.north_m,
+                           centre_e_m if sp.east_m is None else sp.east_m)) for sp in scenario.spoof]
+
+
 class World:
     def __init__(
         self,
@@ -169,7 +178,8 @@ class World:
         self.acoustic = AcousticNetwork(n, scenario.acoustic, scenario.modem,
                                         np.random.default_rng([scenario.seed, RNG_ACOUSTIC]),
                                         ideal=parse_comms(scenario.comms)[0] == "continuous",
-                                        log_path=acoustic_log_path)
+                                        log_path=acoustic_log_path,
+                                        spoofers=spoofers(scenario, self.state[:, MEDIUM_XY_COLUMNS]))
         self.optical: OpticalNetwork | None = None
         if scenario.optical.enabled:
             self.optical = OpticalNetwork(n, scenario.optical,
