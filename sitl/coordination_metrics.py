@@ -12,6 +12,10 @@ vehicle. The fleet has converged at the first time after which e stays at or bel
 later (right after the crossing, e is by definition just under the threshold, which says
 nothing about the steady state).
 
+After a known disturbance that ends at t_d (an outage of the acoustic channel), the fleet has
+re-converged at the first time t >= t_d after which e stays at or below `converged_m` until
+the end: `reconverged_after_s(t_d)` is t - t_d (0 if it never left the threshold).
+
 Reads: per-row gammas from the run log. Writes: nothing (the run log writes the series).
 Parameters: converged_m, steady_after_s (scenario `coord_converged_m`, `coord_steady_after_s`).
 """
@@ -44,6 +48,14 @@ class CoordinationMetrics:
         while k > 0 and self.errors_m[k - 1] <= self.converged_m:
             k -= 1
         return k if k < len(self.errors_m) else None
+
+    def reconverged_after_s(self, t_s: float) -> float | None:
+        """Seconds from ``t_s`` until the error is within ``converged_m`` for good; None if it
+        is not by the end of the record, or nothing was recorded from ``t_s`` on."""
+        k = self._converged_index()
+        if k is None or self.times_s[-1] < t_s:
+            return None
+        return max(0.0, self.times_s[k] - t_s)
 
     def summary(self) -> dict:
         k = self._converged_index()

@@ -11,7 +11,8 @@ Parameters: none of its own; the scenario's seed, speed-up and comms are copied 
 report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
 peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, coop_start_s
 (the cooperative start the ground station sent; null when it sent none), fleet
-(coordination summary; separation: min_separation_m with min_separation_t_s and
+(coordination summary; with scheduled acoustic outages outage_ended_s and
+reconverged_after_outage_s, sitl.coordination_metrics; separation: min_separation_m with min_separation_t_s and
 min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_m_s}, from
 sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
 and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic, and
@@ -129,11 +130,22 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "cpu_time_s": processes.cpu_time_s,
         "comms": scenario.comms,
         "coop_start_s": coop_start_s,
-        "fleet": {**run_log.coordination.summary(), **w.separation.summary()},
+        "fleet": {**run_log.coordination.summary(), **w.separation.summary(),
+                  **_outage_recovery(scenario, run_log)},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
         **({"spoof": acoustic.spoof_metrics()} if acoustic.spoofers else {}),
     }
+
+
+def _outage_recovery(scenario: Scenario, run_log: RunLog) -> dict[str, Any]:
+    """With scheduled outages of the acoustic channel: when the last ended, and how long the
+    formation then took to be back within coord_converged_m for good."""
+    windows = scenario.acoustic.outage_windows_s
+    if not windows:
+        return {}
+    end_s = max(end for _, end in windows)
+    return {"outage_ended_s": end_s, "reconverged_after_outage_s": run_log.coordination.reconverged_after_s(end_s)}
 
 
 def write_report(report: dict[str, Any], out_dir: FsPath) -> FsPath:

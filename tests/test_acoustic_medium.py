@@ -277,3 +277,25 @@ def test_deliveries_come_in_end_time_order() -> None:
     got = _random_traffic(seed=1)
     keys = [(d.rx_end_us, d.receiver) for d in got]
     assert keys == sorted(keys)
+
+
+def test_scheduled_outage_silences_the_whole_channel_in_its_window_only() -> None:
+    medium, pos = _medium([(0.0, 0.0), (100.0, 0.0), (0.0, 100.0)], outage_windows_s=[[2.0, 4.0]])
+    spacing_us = S_US
+    _run_frames(medium, pos, 0, 8, spacing_us)           # frames start at 0, 1, ..., 7 s
+    stats = medium.stats
+    # 0.47 s frames, 67 ms on the way: the one sent at 1 s is over before the window, the one
+    # of 4 s arrives after it; those of 2 and 3 s are lost at every receiver
+    assert stats[1].lost_outage == stats[2].lost_outage == 2
+    assert stats[1].received == stats[2].received == 6
+    late, pos = _medium([(0.0, 0.0), (100.0, 0.0)], outage_windows_s=[[1.8, 4.0]])
+    late.start_transmission(0, FRAME, round(1.5 * S_US), pos)  # its tail reaches into the window
+    late.advance(3 * S_US, pos)
+    assert late.stats[1].lost_outage == 1
+
+
+@pytest.mark.parametrize("windows", [[[4.0, 2.0]], [[-1.0, 2.0]], [[1.0]], [[1.0, float("nan")]], "1-2",
+                                     [[True, 2.0]]])
+def test_bad_outage_windows_are_refused(windows) -> None:
+    with pytest.raises(ValueError, match="outage_windows_s must be a list of"):
+        AcousticParams(outage_windows_s=windows)

@@ -33,3 +33,20 @@ def test_never_converged_gives_none():
     for t in range(10):
         m.add(float(t), [0.0, 0.01], MEAN_LENGTH_M)
     assert m.summary()["converged_s"] is None
+
+
+def _metrics(errors_m: dict[int, float]) -> CoordinationMetrics:
+    m = CoordinationMetrics(converged_m=1.0)
+    for t, e in errors_m.items():
+        m.add(float(t), [0.0, e / MEAN_LENGTH_M], MEAN_LENGTH_M)
+    return m
+
+
+def test_reconvergence_is_timed_from_the_end_of_the_disturbance():
+    # within 1 m, then 4 m apart until t = 60 s (the outage ends at 40 s), within 1 m after
+    m = _metrics({t: (4.0 if 20 <= t < 60 else 0.5) for t in range(100)})
+    assert m.reconverged_after_s(40.0) == 20.0
+    assert m.reconverged_after_s(70.0) == 0.0              # already within for good
+    assert _metrics({t: 0.5 for t in range(100)}).reconverged_after_s(40.0) == 0.0
+    assert _metrics({t: 2.0 for t in range(100)}).reconverged_after_s(40.0) is None
+    assert m.reconverged_after_s(200.0) is None             # nothing recorded after it

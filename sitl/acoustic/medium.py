@@ -34,7 +34,9 @@ Model, in the order a reception is judged:
   reception that overlaps an outage, at every receiver, is lost. Outage onsets are a
   Poisson process of rate ``outage_rate_per_s`` over the time between outages, durations
   are exponential with mean ``outage_mean_s``. Outages do not silence carrier sense or
-  collisions: the energy still arrives, the decoders just cannot use it.
+  collisions: the energy still arrives, the decoders just cannot use it. Scheduled outages
+  (``outage_windows_s``, each [start, end) in simulated seconds) silence the whole channel
+  the same way at known times, for tests of recovery.
 
 Each loss is counted once, under the first reason in that list. A reception is decided
 only when ``advance`` reaches its end time (a later transmission may still hit its tail
@@ -99,10 +101,13 @@ class AcousticParams:
     extra_loss_rate: float = 0.0                # probability in [0, 1]
     outage_rate_per_s: float = 0.0              # 0: no outages
     outage_mean_s: float = DEFAULT_OUTAGE_MEAN_S
+    # Outages of the whole channel at set times: ((start_s, end_s), ...), half open
+    outage_windows_s: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         # Scenario files give the model by name; the dataclass is frozen, hence setattr.
         object.__setattr__(self, "error_model", ErrorModel(self.error_model))
+        object.__setattr__(self, "outage_windows_s", _outage_windows(self.outage_windows_s))
         lb.validate_link_budget(self)
         if not (math.isfinite(self.sound_speed_m_s) and self.sound_speed_m_s > 0.0):
             raise ValueError(f"AcousticParams.sound_speed_m_s must be finite and > 0, "
@@ -134,6 +139,22 @@ class AcousticParams:
                 math.isfinite(self.capture_margin_db) and self.capture_margin_db >= 0.0):
             raise ValueError(f"AcousticParams.capture_margin_db must be None or finite "
                              f"and >= 0, got {self.capture_margin_db!r}")
+
+
+def _outage_windows(windows: object) -> tuple[tuple[float, float], ...]:
+    """``outage_windows_s`` as a tuple of (start_s, end_s) pairs, or a ValueError saying why not."""
+    usage = "AcousticParams.outage_windows_s must be a list of [start_s, end_s] pairs with 0 <= start_s < end_s"
+    if not isinstance(windows, (list, tuple)):
+        raise ValueError(f"{usage}, got {windows!r}")
+    out = []
+    for window in windows:
+        if not (isinstance(window, (list, tuple)) and len(window) == 2
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        for v in window)
+                and 0 <= window[0] < window[1]):
+            raise ValueError(f"{usage}, got {window!r}")
+        out.append((float(window[0]), float(window[1])))
+    return tuple(sorted(out))
 
 
 @dataclass(frozen=True, slots=True)
@@ -215,6 +236,8 @@ class AcousticMedium:
         # Outage timeline: generated lazily up to _outage_horizon_us.
         self._outages: list[tuple[int, int]] = []
         self._outage_horizon_us = 0
+        self._scheduled_outages_us = [(round(a * US_PER_S), round(b * US_PER_S))
+                                      for a, b in params.outage_windows_s]
         #: called as on_transmit(t_us, node, payload) for every transmission (logging, tests)
         self.on_transmit: Callable[[int, int, bytes], None] | None = None
 
@@ -370,6 +393,8 @@ class AcousticMedium:
         return False
 
     def _in_outage(self, start_us: int, end_us: int) -> bool:
+        if any(_overlap(start_us, end_us, o_start, o_end) for o_start, o_end in self._scheduled_outages_us):
+            return True
         if self._params.outage_rate_per_s == 0.0:
             return False
         self._extend_outages(end_us)
