@@ -11,11 +11,14 @@ Parameters: none of its own; the scenario's seed, speed-up and comms are copied 
 report.json keys: seed, vehicles_count, sim_time_s, wall_time_s, real_time_factor, speedup,
 peak_rss_mb {world, autopilot_max}, cpu_time_s {world, autopilots_total}, comms, coop_start_s
 (the cooperative start the ground station sent; null when it sent none), fleet
-(coordination summary; separation: min_separation_m with min_separation_t_s and
+(coordination summary; with scheduled acoustic outages outage_ended_s and
+reconverged_after_outage_s, sitl.coordination_metrics; separation: min_separation_m with min_separation_t_s and
 min_separation_pair "i-j", contacts and first_contact {t_s, pair, closing_speed_m_s}, from
 sitl.separation) and vehicles (by id: cross-track RMS, max and samples, mission completion
-and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic);
-with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk).
+and progress, path length, liveness, ESC timeouts, CAN counters, hull contacts, acoustic, and
+coord_rejected: the coordination frames the vehicle refused, by reason of messages.coord_reject);
+with the optical link on, optical (sitl.optical.network.OpticalNetwork.report: pairs, bulk);
+with attackers, spoof (per [[spoof]] entry: as_vehicle, forged, transmitted).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from messages import lockstep as ls
+from messages.coord_reject import counts_by_reason
 from messages.units import US_PER_S
 from sitl.acoustic.network import AcousticNetwork
 from sitl.path_geometry import ReferencePath
@@ -112,6 +116,8 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
             "can_frames": run_log.can_frames[i],
             "can_rejected": dict(w.vbus[i].decoder.rejected),
             "contacts": w.separation.contacts_per_vehicle[i],
+            # the autopilot's own count of coordination frames it refused (its last belief)
+            "coord_rejected": counts_by_reason(ap.belief.coord_rejected if ap else ls.Belief().coord_rejected),
             **acoustic.vehicle_metrics(i, w.t_s),
         }
     return {
@@ -127,9 +133,11 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
         "comms": scenario.comms,
         "coop_start_s": coop_start_s,
         "fleet": {**run_log.coordination.summary(), **w.separation.summary(),
-                  **channel_load(vehicles.values(), w.t_s - (coop_start_s or scenario.coop_start_s))},
+                  **channel_load(vehicles.values(), w.t_s - (coop_start_s or scenario.coop_start_s)),
+                  **_outage_recovery(scenario, run_log)},
         "vehicles": vehicles,
         **({"optical": w.optical.report(w.autopilots)} if w.optical is not None else {}),
+        **({"spoof": acoustic.spoof_metrics()} if acoustic.spoofers else {}),
     }
 
 
@@ -142,6 +150,16 @@ def channel_load(vehicles: Iterable[dict[str, Any]], coop_s: float) -> dict[str,
     return {"broadcasts": broadcasts,
             "broadcasts_per_vehicle_hour": broadcasts / vehicle_hours if vehicle_hours > 0 else None,
             "collisions": sum(v.get("lost_collision", 0) for v in vehicles)}
+
+
+def _outage_recovery(scenario: Scenario, run_log: RunLog) -> dict[str, Any]:
+    """With scheduled outages of the acoustic channel: when the last ended, and how long the
+    formation then took to be back within coord_converged_m for good."""
+    windows = scenario.acoustic.outage_windows_s
+    if not windows:
+        return {}
+    end_s = max(end for _, end in windows)
+    return {"outage_ended_s": end_s, "reconverged_after_outage_s": run_log.coordination.reconverged_after_s(end_s)}
 
 
 def write_report(report: dict[str, Any], out_dir: FsPath) -> FsPath:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from messages.optical_plan import OpticalPlanError, PlanEntry, parse_optical_pla
 from messages.ports import CAN_PORT_BASE, GCS_PORT, MAVLINK_PORT_BASE, PORT_MAX, UNPRIVILEGED_PORT_MIN
 from messages.signing_key import SigningKeyError, signing_key_from_hex
 from sitl.acoustic.medium import AcousticParams
+from sitl.acoustic.spoofer import SpoofSpec
 from sitl.devices.acoustic_modem import ModemParams
 from sitl.devices.esc import EscParams
 from sitl.devices.nav_sensors import NavSensorParams
@@ -102,6 +103,9 @@ class Scenario:
     mavlink_port_base: int = MAVLINK_PORT_BASE  # vehicle i answers MAVLink on UDP 127.0.0.1:(base + i)
     gcs_port: int = GCS_PORT         # every vehicle also streams telemetry to 127.0.0.1:gcs_port; 0 = off
     signing_key_hex: str = ""        # 64 hex digits: every vehicle signs and requires signed writes
+    # 64 hex digits, the fleet's key on the acoustic link: every MEDUSA_COORD_STATE is signed
+    # and only validly signed, fresh ones are acted on
+    acoustic_signing_key_hex: str = ""
     # Cooperative path following: how vehicles decide to broadcast gamma over the acoustic
     # link: "continuous" (ideal exchange, every control step, no channel), "periodic:HZ",
     # "time" (eq. 14) or "state" (eq. 15).
@@ -124,6 +128,9 @@ class Scenario:
     esc: EscParams = EscParams()
     starts: tuple[VehicleStart, ...] = ()
     faults: tuple[FaultSpec, ...] = ()
+    # Attackers in the water (sitl/acoustic/spoofer.py): each an extra modem that forges
+    # MEDUSA_COORD_STATE in a vehicle's name on a schedule
+    spoof: tuple[SpoofSpec, ...] = ()
     autopilot_params: dict[str, float] = field(default_factory=dict)
     acoustic: AcousticParams = AcousticParams()
     modem: ModemParams = ModemParams()
@@ -257,14 +264,21 @@ class Scenario:
             raise ValueError("mavlink_port_base out of range")
         if not (self.gcs_port == 0 or UNPRIVILEGED_PORT_MIN <= self.gcs_port <= PORT_MAX):
             raise ValueError(f"gcs_port must be 0 (off) or a port {UNPRIVILEGED_PORT_MIN}..{PORT_MAX}")
-        if self.signing_key_hex:
-            try:
-                signing_key_from_hex(self.signing_key_hex)
-            except SigningKeyError as exc:
-                raise ValueError(f"signing_key_hex: {exc}") from None
+        for key_name in ("signing_key_hex", "acoustic_signing_key_hex"):
+            if getattr(self, key_name):
+                try:
+                    signing_key_from_hex(getattr(self, key_name))
+                except SigningKeyError as exc:
+                    raise ValueError(f"{key_name}: {exc}") from None
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
+        for k, sp in enumerate(self.spoof, start=1):
+            if not isinstance(sp, SpoofSpec):
+                raise ValueError(f"[[spoof]] #{k} must be a table of {[f.name for f in fields(SpoofSpec)]}")
+            if sp.as_vehicle > self.vehicles:
+                raise ValueError(f"[[spoof]] #{k}: as_vehicle = {sp.as_vehicle} is not a vehicle of this fleet "
+                                 f"(1..{self.vehicles})")
         if not isinstance(self.stop_on_contact, bool):
             raise ValueError(f"stop_on_contact must be true or false, got {self.stop_on_contact!r}")
         self._check_separation()
@@ -329,6 +343,8 @@ def load_scenario(path: Path | None = None, settings: dict[str, Any] | None = No
             kwargs[key] = tuple(_build(VehicleStart, v, "[[starts]]") for v in value)
         elif key == "faults":
             kwargs[key] = tuple(_build(FaultSpec, v, "[[faults]]") for v in value)
+        elif key == "spoof":
+            kwargs[key] = _spoof_table(value)
         elif key == "formation_offsets_m":
             kwargs[key] = tuple(float(v) for v in value)
         elif key == "coord_graph":
@@ -351,6 +367,20 @@ def _edges(value: Any) -> tuple[tuple[int, int], ...]:
     if not all(isinstance(v, int) and not isinstance(v, bool) for e in value for v in e):
         raise ValueError(f"coord_graph: vehicle ids must be integers, got {value!r}")
     return tuple((e[0], e[1]) for e in value)
+
+
+def _spoof_table(value: Any) -> tuple[SpoofSpec, ...]:
+    """The ``[[spoof]]`` array of tables, each entry checked, named by its place if wrong."""
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise ValueError("spoof must be an array of tables: [[spoof]] as_vehicle = 2, from_s = 200, ...")
+    required = {f.name for f in fields(SpoofSpec) if f.default is MISSING}
+    specs = []
+    for k, table in enumerate(value, start=1):
+        missing = required - set(table)
+        if missing:
+            raise ValueError(f"[[spoof]] #{k}: missing key(s) {sorted(missing)}")
+        specs.append(_build(SpoofSpec, table, f"[[spoof]] #{k}"))
+    return tuple(specs)
 
 
 def _key_names(table: dict[str, Any]) -> set[str]:
