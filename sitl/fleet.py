@@ -421,17 +421,24 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The scenario the options describe: the file, then --set, then the other options.
+    ValueError or OSError for a bad one."""
+    overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
+                     can_port_base=args.can_port_base, mavlink_port_base=args.mavlink_port_base,
+                     no_mission=True if args.no_mission else None,
+                     comms=args.comms, align=args.align)
+    settings = dict(split_setting(text) for text in args.settings)
+    scenario = load_scenario(args.scenario, {k: parse_value(v) for k, v in settings.items()}, **overrides)
+    if args.speedup is not None:
+        scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()
+    return scenario
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     try:
-        overrides = dict(vehicles=args.vehicles, seed=args.seed, duration_s=args.duration,
-                         can_port_base=args.can_port_base, mavlink_port_base=args.mavlink_port_base,
-                         no_mission=True if args.no_mission else None,
-                         comms=args.comms, align=args.align)
-        settings = dict(split_setting(text) for text in args.settings)
-        scenario = load_scenario(args.scenario, {k: parse_value(v) for k, v in settings.items()}, **overrides)
-        if args.speedup is not None:
-            scenario = replace(scenario, speedup=parse_speedup(args.speedup)).validate()
+        scenario = scenario_from_args(args)
     except (ValueError, OSError) as exc:
         print(f"fleet: {exc}", file=sys.stderr)
         return 2
