@@ -20,7 +20,6 @@ Reads: the persisted `.param` file at start. Writes: that file on every accepted
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +29,7 @@ from autopilot.control.vehicle_model import (
     HARDWARE_TOP_SPEED_M_S,
     HARDWARE_YAW_TORQUE_N_M,
 )
+from messages.atomic_file import write_atomic
 from messages.param_file import format_param_file, read_param_file
 
 PARAM_NAME_MAX_CHARS = 16
@@ -247,11 +247,9 @@ class ParamStore:
         return checked
 
     def save(self, path: Path) -> None:
-        # Write then rename, so a crash mid-write never leaves a half file behind.
+        # Atomic: a kill at any instant leaves the old file or the new one, never half of one.
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(format_param_file((p.name, v) for p, v in self))
-        os.replace(tmp, path)
+        write_atomic(path, format_param_file((p.name, v) for p, v in self))
 
     def _checked(self, name: str, value: float) -> float:
         p = self.definition(name)

@@ -29,6 +29,8 @@ from pathlib import Path
 import pymavlink
 from pymavlink.generator import mavgen, mavparse
 
+from messages.atomic_file import write_atomic
+
 MESSAGES_DIR = Path(__file__).resolve().parent
 DIALECT_XML = MESSAGES_DIR / "medusa.xml"
 GENERATED_MODULE = MESSAGES_DIR / "medusa_dialect.py"
@@ -102,11 +104,7 @@ def generate(output_path: str | os.PathLike[str]) -> None:
     if output.suffix != ".py":
         raise ValueError(f"output_path must name a .py file, got {str(output)!r}")
     text = render()
-    tmp = output.with_name(output.name + ".tmp")
-    # newline="\n" so that the bytes do not depend on the platform.
-    with open(tmp, "w", encoding="utf-8", newline="\n") as f:
-        f.write(text)
-    os.replace(tmp, output)
+    write_atomic(output, text)  # bytes as rendered ("\n" newlines), whatever the platform
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -28,6 +28,8 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
+from messages.atomic_file import write_atomic
+
 COMMENT = "#"
 PARTNER_KEYWORD = "partner"
 LEGS_KEYWORD = "legs"
@@ -122,11 +124,7 @@ def format_optical_plan(entries: Iterable[Sequence[int]], comment: str = "") -> 
 
 def write_optical_plan(path: str | os.PathLike[str], entries: Iterable[Sequence[int]], comment: str = "") -> None:
     """Write a plan file (see format_optical_plan); the file is replaced in one step."""
-    target = Path(path)
-    text = format_optical_plan(entries, comment)
-    tmp = target.with_name(target.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, target)
+    write_atomic(path, format_optical_plan(entries, comment))
 
 
 def read_optical_plan(path: str | os.PathLike[str], vehicle_id: int | None = None) -> list[PlanEntry]:

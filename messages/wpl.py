@@ -23,6 +23,8 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from messages.atomic_file import write_atomic
+
 WPL_HEADER = "QGC WPL 110"
 _FIELDS_PER_LINE = 12
 
@@ -144,7 +146,5 @@ def format_wpl(items: Sequence[MissionItem]) -> str:
 
 
 def write_wpl(items: Sequence[MissionItem], path: str | os.PathLike[str]) -> None:
-    """Write items to ``path`` as a QGC WPL 110 file."""
-    text = format_wpl(items)
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(text)
+    """Write items to ``path`` as a QGC WPL 110 file, atomically (the old file or the new one)."""
+    write_atomic(path, format_wpl(items))

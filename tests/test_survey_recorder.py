@@ -221,3 +221,28 @@ def test_ping_payload_depends_on_vehicle_and_time_only():
     assert ping_payload(1, 500, 64) != ping_payload(2, 500, 64)
     assert ping_payload(1, 500, 64) != ping_payload(1, 600, 64)
     assert ping_payload(1, 500, 32) == ping_payload(1, 500, 64)[:32]
+
+
+def test_a_closed_file_is_on_disk_before_it_is_renamed_and_listed(buses, tmp_path, monkeypatch):
+    steps: list[str] = []
+    real_fsync, real_replace = os.fsync, os.replace
+
+    def fsync(fd):
+        steps.append("fsync " + ("dir" if os.path.isdir(f"/proc/self/fd/{fd}") else "file"))
+        real_fsync(fd)
+
+    def replace(src, dst, **kw):
+        steps.append("replace " + os.path.basename(dst))
+        real_replace(src, dst, **kw)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    rig, recorder, _ = make_rig(buses, tmp_path)
+    start(rig)
+    rig.run_until(FILE_S + 1.0)
+    recorder.close()
+    first = survey_file_name(1)
+    at = steps.index("replace " + first)
+    assert steps[at - 1:at + 2] == ["fsync file", "replace " + first, "fsync dir"]
+    # then the manifest naming it, by the same steps
+    assert steps[at + 2:at + 5] == ["fsync file", "replace " + MANIFEST_NAME, "fsync dir"]

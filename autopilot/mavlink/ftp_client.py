@@ -11,7 +11,7 @@ Reads:  FILE_TRANSFER_PROTOCOL replies from the neighbour (``target_system`` /
         (ftp_manifest.py) in the directory given to :meth:`sync`.
 Writes: FILE_TRANSFER_PROTOCOL requests (returned, not sent); files under ``dest_dir``
         (``received/from_<j>/`` of the vehicle's root): ``<name>.part`` while a file comes
-        in, renamed to ``<name>`` only once verified.
+        in, fsynced and renamed to ``<name>`` only once verified.
 Rate:   ``handle`` per received reply; ``poll`` at the caller's rate.
 Parameters: RETRY_TIMEOUT_S, STALL_RETRIES, MAX_FILE_ATTEMPTS and the chunk size
         (constructor arguments override them).
@@ -61,7 +61,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 import struct
 from collections import deque
 from dataclasses import dataclass, field
@@ -96,6 +95,7 @@ from autopilot.mavlink.ftp_wire import (
     seq_after,
     seq_distance,
 )
+from messages.atomic_file import fsync_file, replace_durably
 
 #: Time without the expected reply after which a request is sent again.
 RETRY_TIMEOUT_S = 0.5
@@ -420,7 +420,10 @@ class FtpClient:
             self.records[read.entry.name].data_done_s = now_s
             handle, read.handle = read.handle, None
             try:
-                handle.close()
+                try:
+                    fsync_file(handle)  # the bytes are on disk before the file is renamed into place
+                finally:
+                    handle.close()
             except OSError:
                 return self._give_up(read, now_s)
         self._step = "terminate"
@@ -445,7 +448,7 @@ class FtpClient:
         try:
             good = remote_crc == file_crc32(read.part) and file_sha256(read.part) == entry.sha256
             if good:
-                os.replace(read.part, self.dest_dir / entry.name)
+                replace_durably(read.part, self.dest_dir / entry.name)
         except OSError:
             return self._give_up(read, now_s)
         if good:

@@ -19,9 +19,10 @@ part, no leading dot, no tab, newline or other control character (``is_plain_nam
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
+
+from messages.atomic_file import write_atomic
 
 MANIFEST_NAME = "manifest.sha256"
 MANIFEST_HEADER = "# MEDUSA survey manifest v1"
@@ -121,9 +122,7 @@ def read_manifest(directory: Path) -> list[ManifestEntry]:
 
 
 def _replace(directory: Path, entries: list[ManifestEntry]) -> None:
-    tmp = Path(directory) / f".{MANIFEST_NAME}{PARTIAL_SUFFIX}"
-    tmp.write_bytes(format_manifest(entries))
-    os.replace(tmp, Path(directory) / MANIFEST_NAME)
+    write_atomic(Path(directory) / MANIFEST_NAME, format_manifest(entries))
 
 
 def write_manifest(directory: Path) -> list[ManifestEntry]:

@@ -61,6 +61,10 @@ Decisions:
   and TruncateFile beyond ``max_file_bytes`` get FailErrno EFBIG.  CreateFile truncates an
   existing file (ArduPilot).  Rename refuses an existing destination (FileExists) rather
   than replacing it.
+* Durability (messages.atomic_file): a write session is fsynced when it closes, and a rename
+  is made durable with its directories, so an upload its client has closed survives a power
+  cut.  A file is written in place while its session is open, as on ArduPilot: a crash then
+  leaves what the client had written so far, which it rewrites on its next attempt.
 * Bad input never raises: a size field beyond 239 bytes is InvalidDataSize, a bad path gets
   its refusal (ftp_files.py), an OS error its NAK; the server keeps serving.
 """
@@ -115,6 +119,7 @@ from autopilot.mavlink.ftp_wire import (
     nak_data,
     seq_after,
 )
+from messages.atomic_file import fsync_file, replace_durably
 from messages.dialect import load
 
 _mav = load()
@@ -366,7 +371,11 @@ class FtpServer:
         session = self._sessions.pop(key, None)
         if session is not None:
             try:
-                session.handle.close()
+                try:
+                    if session.writable:
+                        fsync_file(session.handle)  # an upload the client closed is on disk
+                finally:
+                    session.handle.close()
             except OSError:
                 pass  # nothing to do about it; the session is gone either way
 
@@ -509,7 +518,7 @@ class FtpServer:
             raise FtpRefusal(ERR_FILE_NOT_FOUND, "nothing to rename")
         if os.path.lexists(target):
             raise FtpRefusal(ERR_FILE_EXISTS, "rename target exists")
-        os.rename(source, target)
+        replace_durably(source, target)  # the target does not exist (checked): a rename, made durable
         return [self._ack(frame)]
 
     def _on_crc(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:

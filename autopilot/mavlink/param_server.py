@@ -27,13 +27,13 @@ Pure: no sockets, no clocks; every entry point takes the simulated time.
 from __future__ import annotations
 
 import math
-import os
 import struct
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from autopilot.params import PARAM_NAME_MAX_CHARS, ParamError, ParamStore
+from messages.atomic_file import write_atomic
 from messages.dialect import load
 from messages.param_file import QgcParamRow, format_qgc_param_rows, read_qgc_param_file
 
@@ -255,9 +255,7 @@ def write_qgc_param_file(store: ParamStore, path: Path, system_id: int, componen
     """Write ``store`` as a QGC parameter file (QGC "Load from file" and MAVProxy read it)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(format_qgc_param_file(store, system_id, component_id))
-    os.replace(tmp, path)  # never a half-written file
+    write_atomic(path, format_qgc_param_file(store, system_id, component_id))  # never a half-written file
 
 
 def load_qgc_param_file(store: ParamStore, path: Path, system_id: int, component_id: int) -> list[str]:

@@ -6,7 +6,7 @@ believed position and heading (the navigation estimate the control task used; ne
 and a deterministic pseudo-random payload seeded by vehicle id and time, sized so that the
 stream runs at SURVEY_RATE_B_S.  Records go into ``<root>/survey/sss_<n>.bin.part``; every
 SURVEY_FILE_S seconds of recording (and when the mission stops, and at shutdown) the file is
-closed, renamed to ``sss_<n>.bin`` and added to ``manifest.sha256`` (ftp_manifest), so a
+flushed to disk (fsync), closed, renamed to ``sss_<n>.bin`` and added to ``manifest.sha256`` (ftp_manifest), so a
 listed file is complete and never changes: a neighbour pulling it over MAVLink FTP can verify
 it against its line.  Numbering continues after the highest file already there, so an
 autopilot restarted on the same root never rewrites a listed file.
@@ -35,6 +35,7 @@ from autopilot.scheduler import US_PER_S, Task
 from autopilot.subsystems.mission_manager import MissionStatus
 from autopilot.subsystems.navigation import NavigationStatus
 from messages import lockstep as ls
+from messages.atomic_file import fsync_file, replace_durably
 from messages.survey_record import RECORD_OVERHEAD_BYTES, SurveyRecord, pack_record, ping_payload
 
 log = logging.getLogger("autopilot.survey")
@@ -133,8 +134,12 @@ class SurveyRecorder:
         if handle is None:
             return
         try:
-            handle.close()
-            os.replace(self.directory / (self._name + PARTIAL_SUFFIX), self.directory / self._name)
+            # Durable before listed: a file named in the manifest is whole even after a power cut.
+            try:
+                fsync_file(handle)
+            finally:
+                handle.close()
+            replace_durably(self.directory / (self._name + PARTIAL_SUFFIX), self.directory / self._name)
             add_to_manifest(self.directory, self._name)
             self._files_completed += 1
         except OSError as exc:
