@@ -212,6 +212,24 @@ def test_session_limit_reclaim_and_timeout(root):
     server.close()
 
 
+def test_an_open_that_fails_reclaims_no_session(root):
+    # Found by tests/test_fuzz_ftp_server.py: the reclaimed session used to be closed before
+    # the open that then failed, so a refused request cost a client its open file.
+    server = FtpServer(*VEHICLE, root, max_sessions=2)
+    gcs, other = Gcs(server), Gcs(server, ids=OTHER)
+    (root / "upload" / "sub").mkdir()
+    acked(other.one("OPENFILERO", b"notes.txt", session=1, now_s=0.0))
+    acked(gcs.one("OPENFILERO", b"notes.txt", session=1, now_s=0.0))
+    # gcs's own idle session, then the other requester's (all sessions in use): neither is
+    # closed by an open that the file system refuses
+    assert nak(gcs.one("CREATEFILE", b"upload/sub", session=1, now_s=SESSION_RECLAIM_S)) == ERR["FAILERRNO"]
+    assert nak(gcs.one("CREATEFILE", b"upload/nodir/x", session=2, now_s=SESSION_RECLAIM_S)) == ERR["FILENOTFOUND"]
+    assert server.open_sessions == 2
+    assert acked(other.one("READFILE", size=5, session=1, now_s=SESSION_RECLAIM_S)).data == b"hello"
+    assert acked(gcs.one("READFILE", size=5, session=1, now_s=SESSION_RECLAIM_S)).data == b"hello"
+    server.close()
+
+
 # ------------------------------------------------------------------ listing
 
 def test_list_format_order_and_eof(gcs, root):

@@ -39,7 +39,9 @@ Decisions:
   an id already open for that requester gets NAK Fail unless it has been idle for
   SESSION_RECLAIM_S (the client lost our ACK and moved on).  At most ``max_sessions`` are
   open; when all are, the one idle longest is reclaimed if idle for SESSION_RECLAIM_S, else
-  NAK NoSessionsAvailable.  ``poll`` closes sessions idle for SESSION_TIMEOUT_S.
+  NAK NoSessionsAvailable.  A session is reclaimed only once the new open has succeeded:
+  an open the file system refuses leaves every session open.  ``poll`` closes sessions idle
+  for SESSION_TIMEOUT_S.
   ResetSessions closes the requester's sessions only and is always ACKed;
   TerminateSession of a session that is not open is NAK InvalidSession (PX4's answer;
   pymavlink accepts either).  Read and write requests on a session that is not open get
@@ -346,23 +348,30 @@ class FtpServer:
         session.last_active_s = now_s
         return session
 
-    def _reserve(self, key: SessionKey, now_s: float) -> None:
-        """Make room for a new session ``key`` or refuse (see module docstring)."""
+    def _reclaimable(self, key: SessionKey, now_s: float) -> list[SessionKey]:
+        """The sessions to close to make room for a new session ``key`` (see module
+        docstring), or FtpRefusal; closes nothing."""
+        reclaim = []
         existing = self._sessions.get(key)
         if existing is not None:
             if not now_s - existing.last_active_s >= self.session_reclaim_s:
                 raise FtpRefusal(ERR_FAIL, "session already has a file open")
-            self._close(key)
-        if len(self._sessions) >= self.max_sessions:
-            oldest = min(self._sessions, key=lambda k: self._sessions[k].last_active_s)
+            reclaim.append(key)
+        if len(self._sessions) - len(reclaim) >= self.max_sessions:
+            oldest = min((k for k in self._sessions if k != key), key=lambda k: self._sessions[k].last_active_s)
             if not now_s - self._sessions[oldest].last_active_s >= self.session_reclaim_s:
                 raise FtpRefusal(ERR_NO_SESSIONS_AVAILABLE, "all sessions busy")
-            self._close(oldest)
+            reclaim.append(oldest)
+        return reclaim
 
     def _open(self, key: SessionKey, path: Path, mode: str, writable: bool,
               now_s: float) -> BinaryIO:
-        self._reserve(key, now_s)
+        # Refuse before the open (which may create or truncate the file), and close the
+        # reclaimed sessions only after it: a refused open leaves every session as it was.
+        reclaim = self._reclaimable(key, now_s)
         handle = open(path, mode)  # noqa: SIM115 - the session owns it until closed
+        for old in reclaim:
+            self._close(old)
         self._sessions[key] = _Session(handle, writable, now_s)
         return handle
 
