@@ -163,6 +163,9 @@ def _reading_values(r: SensorSample) -> tuple[float, float]:
 def _decode_reading(kind: int, t_us: int, value0: float, value1: float) -> SensorSample:
     if kind == SENSOR_POSITION:
         return PositionSample(t_us, north_m=value0, east_m=value1)
+    if value1 != 0.0 or math.copysign(1.0, value1) < 0.0:
+        # The encoder writes +0.0 there: anything else is a corrupt reading, not one to drop silently.
+        raise ProtocolError(f"sensor kind {kind} in TICK has {value1!r} in its unused second value")
     if kind == SENSOR_HEADING:
         return HeadingSample(t_us, heading_rad=value0)
     if kind == SENSOR_SURGE_SPEED:
@@ -317,7 +320,8 @@ def encode_bye() -> bytes:
 
 
 def decode(payload: bytes) -> Hello | Tick | Done | None:
-    """Decode one payload; None means BYE. Raises ProtocolError on anything malformed."""
+    """Decode one payload; None means BYE. Raises ProtocolError on anything malformed: what
+    it accepts is exactly what the encoders write (tests/test_fuzz_lockstep.py)."""
     if not payload:
         raise ProtocolError("empty lockstep frame")
     kind = payload[0]
@@ -369,6 +373,8 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
                 raise ProtocolError(f"lockstep protocol version {version}, expected {PROTOCOL_VERSION}")
             return Hello(vid, sid, period)
         if kind == FRAME_BYE:
+            if len(payload) != _BYE.size:
+                raise ProtocolError(f"BYE length {len(payload)}")
             return None
     except struct.error as exc:
         raise ProtocolError(f"truncated lockstep frame type {kind}: {exc}") from exc
