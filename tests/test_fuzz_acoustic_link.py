@@ -14,7 +14,7 @@ import struct
 from hypothesis import given
 from hypothesis import strategies as st
 
-from autopilot.links.acoustic_link import AcousticLink
+from autopilot.links.acoustic_link import US_PER_S, AcousticLink
 from messages import lockstep as ls
 from messages.dialect import load
 
@@ -26,6 +26,7 @@ OWN_ID = 2
 REASONS = {"not_mavlink2", "malformed", "wrong_length", "foreign_dialect", "bad_crc", "other_message",
            "own_frame", "bad_value"}
 UINT32_MAX = (1 << 32) - 1
+MS_PER_S = 1000.0
 #: Timestamps the senders use, in us (beyond the u32 ms wheel, so that it wraps).
 T_US_MAX = 1 << 45
 _FLOAT32 = struct.Struct("<f")
@@ -64,8 +65,8 @@ def _receive_checked(link: AcousticLink, data: bytes, rx_t_us: int):
     else:
         assert link.rx_frames == rx_before + 1 and rejected_now == rejected_before
         assert sample.sender_id != OWN_ID and math.isfinite(sample.gamma)
-        assert 0.0 <= sample.sampled_s <= UINT32_MAX / 1000.0
-        assert sample.received_s == rx_t_us / 1e6
+        assert 0.0 <= sample.sampled_s <= UINT32_MAX / MS_PER_S
+        assert sample.received_s == rx_t_us / US_PER_S
     return sample
 
 

@@ -64,8 +64,8 @@ def payloads(draw):
         return dc.raw_command(draw(st.lists(st.integers(dc.RAW_COMMAND_MIN, dc.RAW_COMMAND_MAX), min_size=n,
                                             max_size=n)))
     if kind == "esc_status":
-        return dc.esc_status(draw(st.integers(0, 3)), draw(st.integers(-1000, 1000)), 12.5, 3.5, 300.0, 50,
-                             draw(st.integers(0, 3)))
+        return dc.esc_status(draw(st.integers(0, 3)), draw(st.integers(-1000, 1000)), voltage_V=12.5, current_A=3.5,
+                             temperature_K=300.0, power_rating_pct=50, error_count=draw(st.integers(0, 3)))
     return dc.node_status(draw(st.integers(0, 1 << 20)), 0, 0)
 
 

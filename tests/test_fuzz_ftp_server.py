@@ -45,6 +45,8 @@ NAMES = ("", "/", "hello.txt", "/hello.txt", "dir", "dir/sub.bin", UPLOAD, "uplo
          "hello.txt\0upload/h.txt", "upload/d\0upload/e", "@ROMFS/x", "upload/" + "x" * 200, "dir/../dir/sub.bin")
 #: Steps of simulated time between requests: none, a poll period, past the reclaim and timeout times.
 TIME_STEPS_S = (0.0, 0.0, 0.05, 1.0, 3.5, 25.0)
+#: The same for session sequences: at once, past the reclaim time, past the timeout.
+SESSION_TIME_STEPS_S = (0.0, 3.5, 25.0)
 U32_MAX = (1 << 32) - 1
 
 
@@ -115,7 +117,7 @@ session_requests = st.tuples(
     st.just(b""),
     st.sampled_from(REQUESTERS),
     st.just(VEHICLE),
-    st.sampled_from((0.0, 3.5, 25.0)),  # at once, past the reclaim time, past the timeout
+    st.sampled_from(SESSION_TIME_STEPS_S),
 )
 
 

@@ -76,7 +76,8 @@ MESSAGES = (
     lambda f: mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3),
     lambda f: mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, f, 0, 0, 0, 0, 0, 0),
     lambda f: mav.MAVLink_param_set_message(1, 1, b"SURVEY_FILE_S", f, mav.MAV_PARAM_TYPE_REAL32),
-    lambda f: mav.MAVLink_mission_item_int_message(1, 1, 0, 0, 16, 0, 1, 0, 0, 0, f, 387000000, -91000000, 0.0),
+    lambda f: mav.MAVLink_mission_item_int_message(1, 1, 0, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_NAV_WAYPOINT, 0, 1,
+                                                   0, 0, 0, f, 387000000, -91000000, 0.0),
     lambda f: mav.MAVLink_radio_status_message(1, 2, 3, 4, 5, 6, 7),
     lambda f: mav.MAVLink_file_transfer_protocol_message(0, 1, 1, bytes(251)),
 )
