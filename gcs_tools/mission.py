@@ -52,6 +52,7 @@ from gcs_tools.client.param import ParamValue, fetch_params, get_param, param_eq
 from gcs_tools.status import DEFAULT_LISTEN, run_status
 from gcs_tools.survey import write_formation_missions
 from messages import dialect
+from messages.atomic_file import write_atomic
 from messages.comms_modes import COMMS_SYNTAX
 from messages.geodesy import DEFAULT_ORIGIN
 from messages.param_file import format_param_file, read_param_file
@@ -334,7 +335,7 @@ def _cmd_param_save(args: argparse.Namespace) -> int:
         params = fetch_params(conn, args.vehicle, args.timeout)
     text = format_param_file(values_of(sorted(params.values(), key=lambda p: p.name)))
     try:
-        Path(args.file).write_text(text)
+        write_atomic(args.file, text)
     except OSError as exc:
         raise UsageError(f"cannot write {args.file}: {exc}") from None
     print(f"vehicle {args.vehicle}: saved {len(params)} parameters to {args.file}")

@@ -23,6 +23,8 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
+from messages.atomic_file import write_atomic
+
 #: Where the ground puts the graph on a vehicle's FTP root, and where the vehicle reads it.
 REMOTE_COORD_GRAPH = "/upload/coord_graph.txt"
 COORD_GRAPH_FILE = "coord_graph.txt"
@@ -82,7 +84,4 @@ def format_coord_graph(edges: Iterable[tuple[int, int]], comment: str = "") -> s
 def write_coord_graph(path: str | os.PathLike, edges: Iterable[tuple[int, int]], comment: str = "") -> None:
     edges = list(edges)
     parse_coord_graph(format_coord_graph(edges))  # never write a file the vehicle would refuse
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(format_coord_graph(edges, comment), encoding="ascii")
-    os.replace(tmp, path)  # never a half-written file
+    write_atomic(path, format_coord_graph(edges, comment).encode("ascii"))  # never a half-written file

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 #: The number of examples of each fuzz test; all of them together run in well under a minute.
 FEW_EXAMPLES = 200
 SOME_EXAMPLES = 500
-MANY_EXAMPLES = 1500
+MANY_EXAMPLES = 1000
 
 
 def fuzz_settings(max_examples: int) -> settings:

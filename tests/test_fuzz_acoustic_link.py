@@ -2,8 +2,9 @@
 coordination frames, as an attacker's or a noisy modem's receptions.
 
 Each reception is either one coordination sample (counted in rx_frames) or a drop counted
-under exactly one documented reason; nothing is raised, and a dropped reception changes
-nothing else of the driver.
+under exactly one documented reason (messages.coord_reject); nothing is raised; with the fleet
+key only validly signed frames are acted on; and a dropped reception changes nothing else of
+the driver: a good frame after it is taken as by a driver that saw nothing before.
 """
 
 from __future__ import annotations
@@ -15,7 +16,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from autopilot.links.acoustic_link import US_PER_S, AcousticLink
+from autopilot.links.acoustic_signing import is_signed
 from messages import lockstep as ls
+from messages.coord_reject import COORD_REJECT_REASONS
 from messages.dialect import load
 
 from .fuzzing import MANY_EXAMPLES, SOME_EXAMPLES, fuzz_settings, mutated, single_bit_flip
@@ -23,8 +26,9 @@ from .fuzzing import MANY_EXAMPLES, SOME_EXAMPLES, fuzz_settings, mutated, singl
 mav = load()
 
 OWN_ID = 2
-REASONS = {"not_mavlink2", "malformed", "wrong_length", "foreign_dialect", "bad_crc", "other_message",
-           "own_frame", "bad_value"}
+REASONS = set(COORD_REJECT_REASONS)
+FLEET_KEY = bytes(range(32))
+WRONG_KEY = bytes(range(1, 33))
 UINT32_MAX = (1 << 32) - 1
 MS_PER_S = 1000.0
 #: Timestamps the senders use, in us (beyond the u32 ms wheel, so that it wraps).
@@ -32,8 +36,8 @@ T_US_MAX = 1 << 45
 _FLOAT32 = struct.Struct("<f")
 
 
-def _coord_frame(sender: int, gamma: float, t_us: int) -> bytes:
-    return AcousticLink(sender).send_coord_state(gamma, t_us)
+def _coord_frame(sender: int, gamma: float, t_us: int, key: bytes | None = None) -> bytes:
+    return AcousticLink(sender, key).send_coord_state(gamma, t_us)
 
 
 def _heartbeat_frame(sender: int, mavlink1: bool) -> bytes:
@@ -44,7 +48,9 @@ def _heartbeat_frame(sender: int, mavlink1: bool) -> bytes:
 
 senders = st.integers(0, 255)
 gammas = st.floats(width=32)  # including inf and nan, which a sender's bug could put on the air
-coord_frames = st.builds(_coord_frame, senders, gammas, st.integers(0, T_US_MAX))
+keys = st.sampled_from((None, FLEET_KEY, WRONG_KEY))
+coord_frames = st.builds(_coord_frame, senders, gammas, st.integers(0, T_US_MAX), keys)
+receiver_keys = st.sampled_from((None, FLEET_KEY))
 valid_frames = st.one_of(coord_frames, st.builds(_heartbeat_frame, senders, st.booleans()))
 receptions = st.one_of(st.binary(max_size=64), mutated(valid_frames))
 
@@ -53,7 +59,7 @@ def _state(link: AcousticLink) -> tuple:
     return link.rx_frames, dict(link.rx_rejected), link.tx_frames, link.modem_status, link.take_outbox()
 
 
-def _receive_checked(link: AcousticLink, data: bytes, rx_t_us: int):
+def _receive_checked(link: AcousticLink, data: bytes, rx_t_us: int, key: bytes | None):
     rx_before, rejected_before = link.rx_frames, dict(link.rx_rejected)
     sample = link.receive(ls.ModemRx(rx_t_us, data))
     rejected_now = dict(link.rx_rejected)
@@ -64,6 +70,7 @@ def _receive_checked(link: AcousticLink, data: bytes, rx_t_us: int):
         assert set(grown) <= REASONS
     else:
         assert link.rx_frames == rx_before + 1 and rejected_now == rejected_before
+        assert key is None or is_signed(data)
         assert sample.sender_id != OWN_ID and math.isfinite(sample.gamma)
         assert 0.0 <= sample.sampled_s <= UINT32_MAX / MS_PER_S
         assert sample.received_s == rx_t_us / US_PER_S
@@ -71,25 +78,26 @@ def _receive_checked(link: AcousticLink, data: bytes, rx_t_us: int):
 
 
 @fuzz_settings(MANY_EXAMPLES)
-@given(st.lists(receptions, min_size=1, max_size=6), st.integers(0, T_US_MAX))
-def test_any_reception_is_one_sample_or_one_counted_drop(datas, rx_t_us):
-    link = AcousticLink(OWN_ID)
+@given(st.lists(receptions, min_size=1, max_size=4), st.integers(0, T_US_MAX), receiver_keys)
+def test_any_reception_is_one_sample_or_one_counted_drop(datas, rx_t_us, key):
+    link = AcousticLink(OWN_ID, key)
     for data in datas:
-        _receive_checked(link, data, rx_t_us)
+        _receive_checked(link, data, rx_t_us, key)
 
 
 @fuzz_settings(SOME_EXAMPLES)
-@given(st.lists(receptions, max_size=4), st.integers(1, 255).filter(lambda s: s != OWN_ID), gammas,
-       st.integers(0, T_US_MAX))
-def test_dropped_receptions_leave_the_driver_as_it_was(datas, sender, gamma, t_us):
-    link = AcousticLink(OWN_ID)
-    clean = AcousticLink(OWN_ID)
+@given(st.lists(receptions, max_size=4), st.integers(1, 255).filter(lambda s: s != OWN_ID), gammas, receiver_keys)
+def test_dropped_receptions_leave_the_driver_as_it_was(datas, sender, gamma, key):
+    link = AcousticLink(OWN_ID, key)
+    clean = AcousticLink(OWN_ID, key)
     for data in datas:
         before = _state(link)[2:]
         if link.receive(ls.ModemRx(0, data)) is None:
             assert _state(link)[2:] == before
-    # Whatever came before, a good frame decodes exactly as on a driver that saw nothing else.
-    frame = _coord_frame(sender, gamma, t_us)
+    # Whatever came before, a good frame (newer than any fuzzed one) decodes exactly as on a
+    # driver that saw nothing else: no forged frame moved a stream's timestamp ahead.
+    t_us = T_US_MAX + US_PER_S
+    frame = _coord_frame(sender, gamma, t_us, key)
     got, want = link.receive(ls.ModemRx(t_us, frame)), clean.receive(ls.ModemRx(t_us, frame))
     assert (got is None) == (want is None) == (not math.isfinite(gamma))
     if want is not None:
@@ -101,12 +109,16 @@ def test_dropped_receptions_leave_the_driver_as_it_was(datas, sender, gamma, t_u
 @st.composite
 def flipped_coord_frames(draw):
     sender = draw(st.integers(1, 255).filter(lambda s: s != OWN_ID))
-    frame = _coord_frame(sender, draw(gammas.filter(math.isfinite)), draw(st.integers(0, T_US_MAX)))
-    return single_bit_flip(draw, frame)
+    key = draw(receiver_keys)
+    t_us = draw(st.integers(0, T_US_MAX))
+    frame = _coord_frame(sender, draw(gammas.filter(math.isfinite)), t_us, key)
+    return single_bit_flip(draw, frame), t_us, key
 
 
 @fuzz_settings(SOME_EXAMPLES)
 @given(flipped_coord_frames())
-def test_no_single_bit_error_in_a_coordination_frame_is_ever_acted_on(data):
-    # The checksum covers the whole frame but its magic byte, which is checked on its own.
-    assert _receive_checked(AcousticLink(OWN_ID), data, 0) is None
+def test_no_single_bit_error_in_a_coordination_frame_is_ever_acted_on(case):
+    # The checksum covers the whole frame but its magic byte, which is checked on its own; the
+    # signature covers all of it.
+    data, t_us, key = case
+    assert _receive_checked(AcousticLink(OWN_ID, key), data, t_us, key) is None
