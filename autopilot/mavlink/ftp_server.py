@@ -39,7 +39,9 @@ Decisions:
   an id already open for that requester gets NAK Fail unless it has been idle for
   SESSION_RECLAIM_S (the client lost our ACK and moved on).  At most ``max_sessions`` are
   open; when all are, the one idle longest is reclaimed if idle for SESSION_RECLAIM_S, else
-  NAK NoSessionsAvailable.  ``poll`` closes sessions idle for SESSION_TIMEOUT_S.
+  NAK NoSessionsAvailable.  A session is reclaimed only once the new open has succeeded:
+  an open the file system refuses leaves every session open.  ``poll`` closes sessions idle
+  for SESSION_TIMEOUT_S.
   ResetSessions closes the requester's sessions only and is always ACKed;
   TerminateSession of a session that is not open is NAK InvalidSession (PX4's answer;
   pymavlink accepts either).  Read and write requests on a session that is not open get
@@ -61,6 +63,10 @@ Decisions:
   and TruncateFile beyond ``max_file_bytes`` get FailErrno EFBIG.  CreateFile truncates an
   existing file (ArduPilot).  Rename refuses an existing destination (FileExists) rather
   than replacing it.
+* Durability (messages.atomic_file): a write session is fsynced when it closes, and a rename
+  is made durable with its directories, so an upload its client has closed survives a power
+  cut.  A file is written in place while its session is open, as on ArduPilot: a crash then
+  leaves what the client had written so far, which it rewrites on its next attempt.
 * Bad input never raises: a size field beyond 239 bytes is InvalidDataSize, a bad path gets
   its refusal (ftp_files.py), an OS error its NAK; the server keeps serving.
 """
@@ -115,6 +121,7 @@ from autopilot.mavlink.ftp_wire import (
     nak_data,
     seq_after,
 )
+from messages.atomic_file import fsync_file, replace_durably
 from messages.dialect import load
 
 _mav = load()
@@ -341,23 +348,30 @@ class FtpServer:
         session.last_active_s = now_s
         return session
 
-    def _reserve(self, key: SessionKey, now_s: float) -> None:
-        """Make room for a new session ``key`` or refuse (see module docstring)."""
+    def _reclaimable(self, key: SessionKey, now_s: float) -> list[SessionKey]:
+        """The sessions to close to make room for a new session ``key`` (see module
+        docstring), or FtpRefusal; closes nothing."""
+        reclaim = []
         existing = self._sessions.get(key)
         if existing is not None:
             if not now_s - existing.last_active_s >= self.session_reclaim_s:
                 raise FtpRefusal(ERR_FAIL, "session already has a file open")
-            self._close(key)
-        if len(self._sessions) >= self.max_sessions:
-            oldest = min(self._sessions, key=lambda k: self._sessions[k].last_active_s)
+            reclaim.append(key)
+        if len(self._sessions) - len(reclaim) >= self.max_sessions:
+            oldest = min((k for k in self._sessions if k != key), key=lambda k: self._sessions[k].last_active_s)
             if not now_s - self._sessions[oldest].last_active_s >= self.session_reclaim_s:
                 raise FtpRefusal(ERR_NO_SESSIONS_AVAILABLE, "all sessions busy")
-            self._close(oldest)
+            reclaim.append(oldest)
+        return reclaim
 
     def _open(self, key: SessionKey, path: Path, mode: str, writable: bool,
               now_s: float) -> BinaryIO:
-        self._reserve(key, now_s)
+        # Refuse before the open (which may create or truncate the file), and close the
+        # reclaimed sessions only after it: a refused open leaves every session as it was.
+        reclaim = self._reclaimable(key, now_s)
         handle = open(path, mode)  # noqa: SIM115 - the session owns it until closed
+        for old in reclaim:
+            self._close(old)
         self._sessions[key] = _Session(handle, writable, now_s)
         return handle
 
@@ -366,7 +380,11 @@ class FtpServer:
         session = self._sessions.pop(key, None)
         if session is not None:
             try:
-                session.handle.close()
+                try:
+                    if session.writable:
+                        fsync_file(session.handle)  # an upload the client closed is on disk
+                finally:
+                    session.handle.close()
             except OSError:
                 pass  # nothing to do about it; the session is gone either way
 
@@ -509,7 +527,7 @@ class FtpServer:
             raise FtpRefusal(ERR_FILE_NOT_FOUND, "nothing to rename")
         if os.path.lexists(target):
             raise FtpRefusal(ERR_FILE_EXISTS, "rename target exists")
-        os.rename(source, target)
+        replace_durably(source, target)  # the target does not exist (checked): a rename, made durable
         return [self._ack(frame)]
 
     def _on_crc(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
