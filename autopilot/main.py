@@ -11,6 +11,15 @@ Each subsystem of the vehicle (`autopilot.vehicle`) contributes its own rows; th
 link adds one row per telemetry stream. Time comes only from the lockstep TICKs of the
 SITL world.
 
+With ``--params FILE`` the vehicle also has its storage next to FILE (autopilot.storage): the
+last accepted mission and cooperative start. At boot a stored mission replaces ``--mission``,
+and a stored cooperative start resumes that mission (armed, running from where navigation puts
+the vehicle on its path, coordinating again with the same start time and u_L): a rebooted or
+restarted autopilot carries on. An accepted MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN ends the process
+after its tick with messages.lockstep.REBOOT_EXIT_STATUS, for the launcher to start it again
+(the world owns the processes and their restarts, and a new process boots from scratch as a
+real one does; see sitl.fleet). The CSV logs are appended to, so that a restart continues them.
+
 With ``--fs-root DIR`` the vehicle has a file system: the ground link serves DIR over MAVLink
 FTP (uploads only under ``upload/``) and the survey recorder writes its files under
 ``DIR/survey/``.
@@ -38,6 +47,7 @@ from autopilot.mavlink.endpoint import GCS_ADDRESS, VEHICLE_PORT_BASE, MavlinkEn
 from autopilot.mavlink.ftp_server import GROUND_BURST_MAX_PACKETS, FtpServer
 from autopilot.params import ParamError, ParamStore
 from autopilot.scheduler import US_PER_S, Scheduler, Task
+from autopilot.storage import VehicleStorage
 from autopilot.subsystems.bulk_transfer import BulkTransfer
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.mission_manager import vehicle_mission
@@ -166,7 +176,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         params = build_params(args)
         origin = GeodeticOrigin(*(float(x) for x in args.origin.split(","))) if args.origin else DEFAULT_ORIGIN
+        storage = VehicleStorage(args.params) if args.params is not None else None
+        stored = storage.load() if storage is not None else None
         mission_items = read_wpl(args.mission) if args.mission is not None else None
+        if stored is not None and stored.mission is not None:
+            mission_items = stored.mission  # the last accepted upload, as ArduPilot boots with its stored one
         signing_key = read_signing_key(args.signing_key)
         acoustic_signing_key = read_signing_key(args.acoustic_signing_key)
         gcs_address = _address(args.gcs)
@@ -183,8 +197,8 @@ def main(argv: list[str] | None = None) -> int:
 
     bus = can.Bus(interface=args.can_interface, channel=args.can_channel, **BUS_OPTIONS.get(args.can_interface, {}))
     can_port = CanBusPort(bus, CAN_SYNC_TIMEOUT_S)
-    coop_log = open(args.coop_log, "w", newline="") if args.coop_log is not None else None
-    transfer_log = open(args.transfer_log, "w", newline="") if args.transfer_log is not None else None
+    coop_log = open(args.coop_log, "a", newline="") if args.coop_log is not None else None
+    transfer_log = open(args.transfer_log, "a", newline="") if args.transfer_log is not None else None
     bulk = None
     if args.fs_root is not None and params.get_int("OPT_ENABLE"):
         try:
@@ -206,12 +220,16 @@ def main(argv: list[str] | None = None) -> int:
             services = [FtpServer(args.vehicle_id, endpoint.component_id, args.fs_root, (UPLOAD_DIR,),
                                   burst_max_packets=GROUND_BURST_MAX_PACKETS)] \
                 if args.fs_root is not None else []
-            ground = GroundLink(vehicle, params, endpoint, origin, services)
+            ground = GroundLink(vehicle, params, endpoint, origin, services, storage=storage)
         if mission_items is not None:
             vehicle.load_mission(vehicle_mission(mission_items, origin, params["MIS_SPEED_M_S"]))
             if ground is not None:
                 ground.serve_boot_mission(mission_items)
-            if params.get_int("MIS_AUTOSTART"):
+            if stored is not None and stored.coop is not None:
+                result = vehicle.resume_cooperative(stored.coop)
+                if not result.accepted:
+                    log.warning("vehicle %d: stored cooperative start not resumed: %s", args.vehicle_id, result.refusal)
+            elif params.get_int("MIS_AUTOSTART"):
                 vehicle.arm()
                 vehicle.start_mission()
     except (ValueError, OSError) as exc:
@@ -230,6 +248,7 @@ def main(argv: list[str] | None = None) -> int:
             ground.close()
         return 2
     client.hello(args.vehicle_id, can_port.sender_id, tick_period_us)
+    status = 0
     try:
         while (tick := client.next_tick()) is not None:
             vehicle.on_tick(tick)
@@ -240,6 +259,10 @@ def main(argv: list[str] | None = None) -> int:
                 ground.report()
             client.done(tick.seq, can_port.tx_count, belief(vehicle.status()), vehicle.coordination.take_modem_frames(),
                         bulk.take_optical_frames() if bulk is not None else ())
+            if ground is not None and ground.reboot_requested:
+                log.warning("vehicle %d: rebooting at t=%.2f s", args.vehicle_id, tick.t_us / US_PER_S)
+                status = ls.REBOOT_EXIT_STATUS
+                break
     except (ConnectionError, TimeoutError, ls.ProtocolError) as exc:
         log.warning("vehicle %d: lockstep ended: %s", args.vehicle_id, exc)
     except KeyboardInterrupt:
@@ -255,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
             transfer_log.close()
         if recorder is not None:
             recorder.close()
-    return 0
+    return status
 
 
 if __name__ == "__main__":

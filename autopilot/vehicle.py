@@ -83,6 +83,7 @@ class VehicleInterface(Protocol):
     def disarm(self) -> CommandResult: ...
     def start_mission(self, first_seq: int = 0, last_seq: int = WHOLE_MISSION) -> CommandResult: ...
     def start_cooperative(self, command: CoopCommand) -> CommandResult: ...
+    def resume_cooperative(self, command: CoopCommand) -> CommandResult: ...
     def pause(self) -> CommandResult: ...
     def resume(self) -> CommandResult: ...
     def parameter_changed(self, name: str) -> CommandResult: ...
@@ -210,6 +211,19 @@ class Vehicle:
         except ValueError as exc:
             return refused(str(exc))
         return self.mission.start_cooperative(command.start_time_s)
+
+    @_changes_status
+    def resume_cooperative(self, command: CoopCommand) -> CommandResult:
+        """After a reboot: arm and carry on the cooperative mission ``command`` started, with a
+        new coordination session of the same start time and u_L (its estimator is fresh, so
+        its first ETC check broadcasts)."""
+        if not self.mission.status().loaded:
+            return refused("no mission")
+        try:
+            self.coordination.begin(command, self.mission.path_length_m, self.mission.cruise_speed_m_s)
+        except ValueError as exc:
+            return refused(str(exc))
+        return self.mission.resume_cooperative(command.start_time_s)
 
     @_changes_status
     def pause(self) -> CommandResult:

@@ -38,6 +38,9 @@ from typing import ClassVar
 from messages.coord_reject import COORD_REJECT_REASONS
 
 PROTOCOL_VERSION = 4
+#: The exit status of an autopilot that ends its process to reboot (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN):
+#: the launcher starts it again with the same command line. sysexits.h's EX_TEMPFAIL ("try again").
+REBOOT_EXIT_STATUS = 75
 
 FRAME_HELLO = 1
 FRAME_TICK = 2

@@ -4,7 +4,13 @@ import math
 
 import pytest
 
-from autopilot.mavlink.command_server import ACK_REPLAY_WINDOW_S, ARM_FORCE_MAGIC, COMMANDS, CommandServer
+from autopilot.mavlink.command_server import (
+    ACK_REPLAY_WINDOW_S,
+    ARM_FORCE_MAGIC,
+    COMMANDS,
+    REBOOT_FORCE_MAGIC,
+    CommandServer,
+)
 from messages.dialect import load
 
 from .mavlink_wire import GCS_COMP, GCS_SYS, Wire
@@ -44,6 +50,8 @@ class RecordingTarget:
 
     def request_message(self, msg_id, params):
         return self._record("request_message", msg_id, tuple(params))
+
+    def reboot(self, force): return self._record("reboot", force)
 
 
 
@@ -112,6 +120,9 @@ DISPATCH = [
      ("request_message", mav.MAVLINK_MSG_ID_MESSAGE_INTERVAL, (33.0, 0.0, 0.0, 0.0, 0.0, 1.0))),
     (C.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, (1,),
      ("request_message", mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, (0.0,) * 6)),
+    (C.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, (1,), ("reboot", False)),
+    (C.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, (1, 0, 0, 0, 0, 1.0), ("reboot", False)),
+    (C.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, (1, 0, 0, 0, 0, REBOOT_FORCE_MAGIC), ("reboot", True)),
 ]
 
 
@@ -291,3 +302,13 @@ def test_non_command_messages_are_ignored(server, target, wire):
 def test_bad_construction_is_refused(target, ids):
     with pytest.raises(ValueError):
         CommandServer(*ids, target)
+
+
+def test_reboot_actions_other_than_reboot_never_reach_the_target(server, target, wire):
+    reboot = mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+    assert ack_of(send(server, wire, long(reboot, 0))).result == mav.MAV_RESULT_ACCEPTED      # do nothing
+    assert ack_of(send(server, wire, long(reboot, 2))).result == mav.MAV_RESULT_UNSUPPORTED   # shutdown
+    assert ack_of(send(server, wire, long(reboot, 3))).result == mav.MAV_RESULT_UNSUPPORTED   # bootloader
+    assert ack_of(send(server, wire, long(reboot, 1.5))).result == mav.MAV_RESULT_DENIED
+    assert ack_of(send(server, wire, long(reboot, NAN))).result == mav.MAV_RESULT_DENIED
+    assert target.calls == []

@@ -77,7 +77,7 @@ def make_params(overrides: dict[str, float] | None = None) -> ParamStore:
 class VehicleRig:
     def __init__(self, autopilot_bus, world_bus, overrides: dict[str, float] | None = None,
                  extra_subsystems=(), ground: bool = True, params: ParamStore | None = None, bulk=None,
-                 fs_root=None, pan=None) -> None:
+                 fs_root=None, pan=None, storage=None) -> None:
         # params: a store the extra subsystems already hold (else one from the overrides)
         self.params = params if params is not None else make_params(overrides)
         self.autopilot_bus = autopilot_bus
@@ -86,7 +86,8 @@ class VehicleRig:
         self.vehicle = Vehicle(self.params, self.can, AcousticLink(VEHICLE_ID), extra_subsystems=extra_subsystems,
                                bulk=bulk, fs_root=fs_root)
         self.endpoint = FakeEndpoint()
-        self.ground = GroundLink(self.vehicle, self.params, self.endpoint, DEFAULT_ORIGIN) if ground else None
+        self.ground = (GroundLink(self.vehicle, self.params, self.endpoint, DEFAULT_ORIGIN, storage=storage)
+                       if ground else None)
         self.scheduler = Scheduler(task_table(self.vehicle, self.ground))
         self.tick_period_us = round(US_PER_S / self.params["SCHED_LOOP_HZ"])
         self.t_us = 0

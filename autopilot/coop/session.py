@@ -136,7 +136,8 @@ class CoopSession:
         self._speed_m_s = 0.0
         self._log = csv.writer(log, lineterminator="\n") if log is not None else None
         self._log_file = log
-        if self._log is not None:
+        if self._log is not None and log is not None and log.tell() == 0:
+            # one header per file: a later session (a new start, a reboot) appends its rows
             self._log.writerow(LOG_COLUMNS)
 
     def on_sample(self, sample: CoordSample) -> None:

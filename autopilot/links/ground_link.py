@@ -16,6 +16,13 @@ vehicle command and answers with the MAV_RESULT a ground station expects: DENIED
 WARNING STATUSTEXT giving the vehicle's reason, when the vehicle cannot do it now;
 UNSUPPORTED for what it cannot do at all.
 
+With a storage (`autopilot.storage.VehicleStorage`) every accepted mission upload and every
+accepted cooperative start is persisted, so that a reboot resumes them. MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
+(param1 = 1) is acknowledged first and only then acted on: `reboot_requested` tells the
+autopilot's main loop to end the process after the tick, with messages.lockstep.REBOOT_EXIT_STATUS
+(the launcher starts it again). While a mission runs it is refused with TEMPORARILY_REJECTED
+and a STATUSTEXT, unless forced with ArduPilot's magic value in param6.
+
 Reads: MAVLink frames from the endpoint, the vehicle's status. Writes: MAVLink frames (via the
 endpoint, which also keeps the .tlog), vehicle commands, the mission and the parameters.
 Parameters: the autopilot's SCHED_LOOP_HZ caps stream rates; MIS_SPEED_M_S (a mission's
@@ -31,12 +38,13 @@ from typing import Any, Protocol
 
 from autopilot.coop.session import CoopCommand
 from autopilot.mavlink import telemetry
-from autopilot.mavlink.command_server import CommandServer
+from autopilot.mavlink.command_server import REBOOT_FORCE_MAGIC, CommandServer
 from autopilot.mavlink.endpoint import MavlinkEndpoint
 from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.param_server import PARAM_PROTOCOL_CAPABILITIES, ParamServer
 from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
+from autopilot.storage import VehicleStorage
 from autopilot.subsystems.base import CommandResult, ItemReached, StatusText
 from autopilot.subsystems.mission_manager import FIRST_ITEM, vehicle_mission
 from autopilot.vehicle import VehicleInterface, VehicleStatus
@@ -69,8 +77,12 @@ class MavlinkService(Protocol):
 
 class GroundLink:
     def __init__(self, vehicle: VehicleInterface, params: ParamStore, endpoint: MavlinkEndpoint,
-                 origin: GeodeticOrigin, services: Sequence[MavlinkService] = ()) -> None:
+                 origin: GeodeticOrigin, services: Sequence[MavlinkService] = (),
+                 storage: VehicleStorage | None = None) -> None:
         self.vehicle = vehicle
+        self.storage = storage
+        #: set by an accepted MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: the process ends after this tick
+        self.reboot_requested = False
         self.params = params
         self.endpoint = endpoint
         self.origin = origin
@@ -280,10 +292,20 @@ class GroundLink:
         return None
 
     def _apply_mission(self, items: list[MissionItem]) -> None:
+        if self.storage is not None:
+            self._persist(lambda: self.storage.save_mission(items))
         if not items:
             self.vehicle.clear_mission()
             return
         self.vehicle.load_mission(vehicle_mission(items, self.origin, self.params["MIS_SPEED_M_S"]))
+
+    def _persist(self, write: Callable[[], None]) -> None:
+        """A storage write; a failing one is told to the ground, never stops the vehicle."""
+        try:
+            write()
+        except OSError as exc:
+            log.warning("storage write failed: %s", exc)
+            self.statustext(mav.MAV_SEVERITY_ERROR, f"storage write failed: {exc.strerror or exc}")
 
     def _param_changed(self, name: str, value: float) -> None:
         self.vehicle.parameter_changed(name)
@@ -300,7 +322,19 @@ class GroundLink:
         return self._answer("arming", self.vehicle.arm())
 
     def disarm(self, force: bool) -> int:
-        return self._answer("disarming", self.vehicle.disarm())
+        result = self._answer("disarming", self.vehicle.disarm())
+        if result == mav.MAV_RESULT_ACCEPTED and self.storage is not None:
+            self._persist(self.storage.clear_coop)  # a disarmed vehicle does not resume its mission
+        return result
+
+    def reboot(self, force: bool) -> int:
+        if self.vehicle.status().mission.state == ls.MISSION_ACTIVE and not force:
+            self.statustext(mav.MAV_SEVERITY_WARNING,
+                            f"reboot refused: mission running (force: param6 = {REBOOT_FORCE_MAGIC})")
+            return mav.MAV_RESULT_TEMPORARILY_REJECTED
+        self.reboot_requested = True
+        self.statustext(mav.MAV_SEVERITY_NOTICE, "rebooting")
+        return mav.MAV_RESULT_ACCEPTED
 
     def start_mission(self, first: int, last: int) -> int:
         result = self._answer("mission start", self.vehicle.start_mission(first, last))
@@ -324,6 +358,8 @@ class GroundLink:
         result = self._answer("cooperative start", self.vehicle.start_cooperative(command))
         if result == mav.MAV_RESULT_ACCEPTED:
             self.mission.set_current(FIRST_ITEM)
+            if self.storage is not None:
+                self._persist(lambda: self.storage.save_coop(command))
         return result
 
     def set_message_interval(self, msg_id: int, interval_us: int) -> int:

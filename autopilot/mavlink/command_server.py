@@ -42,6 +42,16 @@ mav = load()
 # description of the parameter; the dialect has no enum entry for it).
 ARM_FORCE_MAGIC = 21196
 
+# MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN param6 value that forces a reboot while the vehicle is busy:
+# ArduPilot's GCS_MAVLINK::handle_preflight_reboot accepts a reboot of an armed vehicle only
+# with this value (its constant magic_force_reboot_value; the dialect has no enum entry for it).
+REBOOT_FORCE_MAGIC = 20190226
+# MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN param1 (autopilot action): 0 do nothing, 1 reboot; shutdown
+# (2) and reboot into the bootloader (3) are not supported by this vehicle.
+REBOOT_ACTION_NONE = 0
+REBOOT_ACTION_REBOOT = 1
+REBOOT_ACTION_MAX = 3
+
 # MAVLink 2 message ids are 24-bit; mission item sequence numbers are uint16.
 MAVLINK_MSG_ID_MAX = (1 << 24) - 1
 MISSION_SEQ_MAX = (1 << 16) - 1
@@ -77,6 +87,9 @@ class CommandTarget(Protocol):
     def coop_start(self, start_time_s: float, formation_speed_per_s: float, comms_mode: int,
                    periodic_rate_hz: float) -> int: ...
     def set_message_interval(self, msg_id: int, interval_us: int) -> int: ...
+    def reboot(self, force: bool) -> int:
+        """Reboot the autopilot once the ACK is out (force: the caller overrides a refusal)."""
+        ...
     def get_message_interval(self, msg_id: int) -> tuple[int, int]:
         """(MAV_RESULT, interval_us); interval_us as in MESSAGE_INTERVAL (-1 disabled, 0 unknown)."""
         ...
@@ -160,6 +173,17 @@ def _coop_start(t: CommandTarget, c: Command) -> Outcome:
     return t.coop_start(start_time_s, speed_per_s, mode, rate_hz), []
 
 
+def _reboot(t: CommandTarget, c: Command) -> Outcome:
+    action = _whole(c.p(1), 0, REBOOT_ACTION_MAX)
+    if action is None:
+        return _denied()
+    if action == REBOOT_ACTION_NONE:
+        return mav.MAV_RESULT_ACCEPTED, []  # "do nothing" for the autopilot (params 2..: other parts)
+    if action != REBOOT_ACTION_REBOOT:
+        return mav.MAV_RESULT_UNSUPPORTED, []
+    return t.reboot(c.p(6) == REBOOT_FORCE_MAGIC), []
+
+
 def _set_message_interval(t: CommandTarget, c: Command) -> Outcome:
     msg_id = _whole(c.p(1), 0, MAVLINK_MSG_ID_MAX)
     interval = c.p(2)
@@ -219,6 +243,7 @@ COMMANDS: dict[int, Route] = {
     mav.MAV_CMD_DO_SET_MISSION_CURRENT: Route(_set_mission_current, (1, 2)),
     mav.MAV_CMD_MEDUSA_COOP_START: Route(_coop_start, (1, 2, 3, 4)),
     mav.MAV_CMD_SET_MESSAGE_INTERVAL: Route(_set_message_interval, (1, 2)),
+    mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: Route(_reboot, (1,)),
     mav.MAV_CMD_GET_MESSAGE_INTERVAL: Route(_get_message_interval, (1,)),
     mav.MAV_CMD_REQUEST_MESSAGE: Route(_request_message, (1,)),
     mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: Route(_request_autopilot_capabilities, (1,)),

@@ -45,6 +45,9 @@ class LockstepBus(Protocol):
     tx_count: int
 
     def recv_until(self, sender_id: int, count: int, timeout_s: float) -> list[can.Message]: ...
+    def drain(self) -> list[can.Message]:
+        """Every frame already queued, without blocking."""
+        ...
 
 
 class CanBusPort:
@@ -54,6 +57,7 @@ class CanBusPort:
         self._lockstep: LockstepBus | None = bus if isinstance(bus, LockstepBus) else None
         self.decoder = codec.TransferDecoder()
         self._nodes: list[CanNode] = []
+        self._ticked = False
 
     def attach(self, node: CanNode) -> None:
         node.decoder = self.decoder
@@ -78,7 +82,15 @@ class CanBusPort:
     def on_tick(self, tick: ls.Tick) -> None:
         """Every transfer in the frames the world has sent up to the tick's count, to every node."""
         if self._lockstep is not None:
-            frames = self._lockstep.recv_until(tick.world_can_sender_id, tick.world_can_tx_count, self.sync_timeout_s)
+            if self._ticked:
+                frames = self._lockstep.recv_until(tick.world_can_sender_id, tick.world_can_tx_count,
+                                                   self.sync_timeout_s)
+            else:
+                # A restarted autopilot joins a bus that has run for a while: frames the world
+                # counted before this process bound its socket never reach it, so at the first
+                # tick it takes what is queued (loopback delivers before the TICK is sent).
+                self._ticked = True
+                frames = self._lockstep.drain()
         else:
             frames = []
             while (frame := self.bus.recv(DRAIN_NOW_S)) is not None:

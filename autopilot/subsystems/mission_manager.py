@@ -105,6 +105,7 @@ class MissionManager:
         self._next_waypoint = 0
         self._start_at_s: float | None = None  # a cooperative start not yet reached
         self._now_s = 0.0
+        self._resumed = False  # s is re-acquired after a reboot: the waypoints behind it were passed
 
     # ------------------------------------------------------------ queries
     @property
@@ -221,6 +222,22 @@ class MissionManager:
         self._outbox.info(f"cooperative start at t={start_s:.2f} s")
         return ACCEPTED
 
+    def resume_cooperative(self, start_s: float) -> CommandResult:
+        """After a reboot: the cooperative mission that started (or starts) at ``start_s`` runs
+        on from where navigation puts the vehicle on the path, at the first control step."""
+        if self._mission is None:
+            return refused("no mission")
+        self._armed = True
+        self._state = ls.MISSION_IDLE
+        self._s_m = 0.0
+        self._s_initialised = False
+        self._resumed = True
+        self._next_waypoint = 0
+        self._paused = False
+        self._start_at_s = start_s
+        self._outbox.info(f"resuming the cooperative mission started at t={start_s:.2f} s")
+        return ACCEPTED
+
     def pause(self) -> CommandResult:
         if self._state != ls.MISSION_ACTIVE:
             return refused("no mission running")
@@ -248,6 +265,12 @@ class MissionManager:
         if not self._s_initialised and self._mission is not None:
             self._s_m = self._mission.path.closest_s(north_m, east_m)
             self._s_initialised = True
+            if self._resumed:
+                # Items behind the vehicle were reached before the reboot (and reported then).
+                self._resumed = False
+                m = self._mission
+                while self._next_waypoint < len(m.waypoint_s_m) and m.waypoint_s_m[self._next_waypoint] < self._s_m:
+                    self._next_waypoint += 1
         return self._s_m
 
     def advance(self, ds_m: float) -> bool:
