@@ -39,9 +39,9 @@ _context.set_forkserver_preload([PRELOAD_MODULE])
 _forked: set[AutopilotProcess] = set()
 
 
-def _run_autopilot(argv: Sequence[str], log_path: str) -> None:
+def _run_autopilot(argv: Sequence[str], log_path: str, append: bool = False) -> None:
     """In the forked child: the command line's stdin, stdout and stderr, then main."""
-    log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    log_fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | (os.O_APPEND if append else os.O_TRUNC), 0o644)
     null_fd = os.open(os.devnull, os.O_RDONLY)
     sys.stdout.flush()
     sys.stderr.flush()
@@ -62,9 +62,9 @@ def _run_autopilot(argv: Sequence[str], log_path: str) -> None:
 class AutopilotProcess:
     """One forked autopilot, with the part of subprocess.Popen's interface the fleet uses."""
 
-    def __init__(self, argv: Sequence[str], log_path: Path) -> None:
+    def __init__(self, argv: Sequence[str], log_path: Path, append: bool = False) -> None:
         self.args = [AUTOPILOT_MODULE, *argv]
-        self._process = _context.Process(target=_run_autopilot, args=(list(argv), str(log_path)),
+        self._process = _context.Process(target=_run_autopilot, args=(list(argv), str(log_path), append),
                                          name=f"autopilot {' '.join(argv[:2])}", daemon=False)
         self._process.start()
         self.pid: int = self._process.pid
@@ -122,10 +122,12 @@ def stop_server() -> None:
         stop()
 
 
-def spawn(argv: Sequence[str], log_path: Path, direct: bool = False) -> AutopilotProcess | subprocess.Popen:
-    """Start one autopilot with ``argv`` (autopilot.main's arguments), its output to log_path."""
+def spawn(argv: Sequence[str], log_path: Path, direct: bool = False,
+          append: bool = False) -> AutopilotProcess | subprocess.Popen:
+    """Start one autopilot with ``argv`` (autopilot.main's arguments), its output to log_path
+    (``append``: after what is there, for a restart)."""
     if not direct:
-        return AutopilotProcess(argv, log_path)
-    with open(log_path, "w") as log:
+        return AutopilotProcess(argv, log_path, append)
+    with open(log_path, "a" if append else "w") as log:
         return subprocess.Popen([sys.executable, "-m", AUTOPILOT_MODULE, *argv], stdout=log,
                                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)

@@ -19,17 +19,28 @@ writes the run folder DIR:
     vehicle_<i>_transfers.csv   files vehicle i pulled over the optical link: start, resume,
                                 complete, verify_fail, lost (with the optical link on)
     vehicle_<i>_fs/             vehicle i's FTP root (survey/, upload/, received/from_<j>/)
-    vehicle_<i>_autopilot.log   the autopilot process's own output
+    vehicle_<i>_autopilot.log   the autopilot process's own output (a restart appends to it)
     vehicle_<i>_fs/             the vehicle's file system (--fs-root), served over MAVLink FTP:
                                 survey/ (its survey files and manifest), upload/ (what the
                                 ground put there: optical_plan.txt, paths/vehicle_<j>.waypoints)
     missions/vehicle_<i>.waypoints, params/vehicle_<i>.param
+    params/vehicle_<i>_mission.waypoints, params/vehicle_<i>_coop.txt
+                                the vehicle's own storage: its last accepted mission and
+                                cooperative start (autopilot.storage), reloaded at a restart
     missions/vehicle_<i>_optical_plan.txt   the optical plan the ground uploads (optical link on)
     missions/coord_graph.txt    the coordination graph the ground uploads (coop_neighbours = explicit)
 
 Ports (all on 127.0.0.1): vehicle i's CAN bus is UDP `can_port_base + i` (sniff it with
 `python -m gcs_tools.candump <port>`); its MAVLink is UDP `mavlink_port_base + i` (its files:
 `python -m gcs_tools.mission ftp-ls / --vehicle i`); the lockstep server takes a free TCP port.
+
+Restarts: a fault's `restart_at_s`, or an autopilot that exits to reboot
+(MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN), has the launcher start that autopilot again with the same
+command line when the world says (sitl.world, in simulated time); the new process's HELLO is
+accepted on the same lockstep server, and it carries on from its storage. A reboot ends the
+process rather than re-executing it in place: the world owns the processes (it kills them for
+faults, reads their exit status and records when each vehicle was down), and a new process boots
+from nothing as a real board does. The summary lists when each vehicle was down.
 
 Exit status: 0 after a run, 2 for a scenario refused before anything starts (a bad key, a
 formation or start poses closer than the hull beam plus margin), 1 when the run failed or,
@@ -54,6 +65,7 @@ import numpy as np
 
 from autopilot.mission.waypoints import mission_from_items
 from autopilot.optical_config import ALIGN_MODES
+from autopilot.storage import VehicleStorage
 from gcs_tools.survey import write_formation_missions
 from messages import lockstep as ls
 from messages import lockstep_address
@@ -137,14 +149,26 @@ def _key_file(path: FsPath, key_hex: str) -> FsPath:
     return path
 
 
+#: Files of an autopilot that a restart continues and a fresh run starts anew (under the run folder).
+PER_BOOT_APPENDED = ("vehicle_{vid}_coord.csv", "vehicle_{vid}_transfers.csv")
+
+
 def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir: FsPath,
-                    mission: FsPath | None) -> autopilot_process.AutopilotProcess | subprocess.Popen:
+                    mission: FsPath | None, restart: bool = False
+                    ) -> autopilot_process.AutopilotProcess | subprocess.Popen:
+    """Start vehicle_id's autopilot. ``restart``: the same vehicle again, with its storage and
+    logs as it left them; otherwise a fresh vehicle, with nothing stored from an earlier run."""
+    params_file = out_dir / "params" / f"vehicle_{vehicle_id}.param"
+    if not restart:
+        VehicleStorage(params_file).clear()
+        for name in PER_BOOT_APPENDED:
+            (out_dir / name.format(vid=vehicle_id)).unlink(missing_ok=True)
     cmd = [
         "--vehicle-id", str(vehicle_id),
         "--lockstep", lockstep,
         "--can-interface", CAN_INTERFACE,
         "--can-channel", str(can_port(vehicle_id, scenario.can_port_base)),
-        "--params", str(out_dir / "params" / f"vehicle_{vehicle_id}.param"),
+        "--params", str(params_file),
         "--origin", f"{scenario.origin_lat_deg},{scenario.origin_lon_deg}",
     ]
     cmd += ["--mavlink-port", str(mavlink_port(vehicle_id, scenario.mavlink_port_base)),
@@ -173,7 +197,7 @@ def spawn_autopilot(vehicle_id: int, scenario: Scenario, lockstep: str, out_dir:
         shutil.copyfile(coord_graph_file(out_dir), fs_root / REMOTE_COORD_GRAPH.lstrip("/"))
     # A vehicle of a scenario without the optical link has no optical head to drive.
     cmd += ["--set", f"OPT_ENABLE={int(scenario.optical.enabled)}"]
-    return autopilot_process.spawn(cmd, out_dir / f"vehicle_{vehicle_id}_autopilot.log")
+    return autopilot_process.spawn(cmd, out_dir / f"vehicle_{vehicle_id}_autopilot.log", append=restart)
 
 
 class Fleet:
@@ -196,6 +220,8 @@ class Fleet:
         self.display: ProgressDisplay | None = None
         self._run_started_s = 0.0
         self.coop_start_s: float | None = None  # the cooperative start the ground setup sent
+        self._lockstep_address = ""
+        self._boot_missions: dict[int, FsPath | None] = {}  # vehicle id -> its --mission, for restarts
 
     def say(self, text: str) -> None:
         if self.quiet:
@@ -223,6 +249,8 @@ class Fleet:
         else:
             self.server = socket.create_server((LOOPBACK_HOST, 0))
             lockstep = f"{LOOPBACK_HOST}:{self.server.getsockname()[1]}"
+        self._lockstep_address = lockstep
+        self.world.restart_autopilot = self._restart_autopilot
         self.say(f"fleet: world lockstep server on {lockstep}, physics {sc.physics_rate_hz:g} Hz, "
                  f"speed-up {'max' if sc.speedup is None else f'{sc.speedup:g}x'}")
         if sc.neighbour_mode() == "explicit":
@@ -237,6 +265,7 @@ class Fleet:
             else:
                 mission, how = None, f"{planned} over MAVLink"
                 self.uploads[vid] = planned
+            self._boot_missions[vid] = mission
             self.processes[vid] = spawn_autopilot(vid, sc, lockstep, self.out_dir, mission)
             self.say(f"fleet: vehicle {vid}: autopilot pid {self.processes[vid].pid}, "
                      f"MAVLink udp {LOOPBACK_HOST}:{mavlink_port(vid, sc.mavlink_port_base)}, "
@@ -250,29 +279,49 @@ class Fleet:
         self._accept_autopilots()
 
     def _accept_autopilots(self) -> None:
-        assert self.server is not None and self.world is not None
-        timeout_s = HELLO_TIMEOUT_S + HELLO_TIMEOUT_PER_VEHICLE_S * len(self.processes)
-        self.server.settimeout(timeout_s)
+        assert self.world is not None
         pending = set(self.processes)
+        timeout_s = HELLO_TIMEOUT_S + HELLO_TIMEOUT_PER_VEHICLE_S * len(self.processes)
         while pending:
-            try:
-                conn, _ = self.server.accept()
-            except TimeoutError:
-                dead = {v: p.poll() for v, p in self.processes.items() if p.poll() is not None}
-                raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {timeout_s:g} s; "
-                                   f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log") from None
-            link = ls.FramedSocket(conn)
-            conn.settimeout(self.scenario.lockstep_timeout_s)
-            hello = link.recv()
-            if not isinstance(hello, ls.Hello) or hello.vehicle_id not in pending:
-                link.close()
-                raise RuntimeError(f"unexpected lockstep hello {hello!r}")
-            pending.discard(hello.vehicle_id)
-            self.world.attach(AutopilotEndpoint(
-                vehicle_index=hello.vehicle_id - 1, vehicle_id=hello.vehicle_id, link=link,
-                can_sender_id=hello.can_sender_id, tick_period_us=hello.tick_period_us,
-                process=self.processes[hello.vehicle_id],
-            ))
+            endpoint = self._accept_hello(pending, timeout_s)
+            pending.discard(endpoint.vehicle_id)
+            self.world.attach(endpoint)
+
+    def _accept_hello(self, pending: set[int], timeout_s: float) -> AutopilotEndpoint:
+        """The endpoint of the next autopilot of ``pending`` to connect and say HELLO."""
+        assert self.server is not None
+        self.server.settimeout(timeout_s)
+        try:
+            conn, _ = self.server.accept()
+        except TimeoutError:
+            dead = {v: p.poll() for v, p in self.processes.items() if p.poll() is not None}
+            raise RuntimeError(f"autopilots {sorted(pending)} did not connect within {timeout_s:g} s; "
+                               f"exited: {dead}; see {self.out_dir}/vehicle_<i>_autopilot.log") from None
+        link = ls.FramedSocket(conn)
+        conn.settimeout(self.scenario.lockstep_timeout_s)
+        hello = link.recv()
+        if not isinstance(hello, ls.Hello) or hello.vehicle_id not in pending:
+            link.close()
+            raise RuntimeError(f"unexpected lockstep hello {hello!r}")
+        return AutopilotEndpoint(
+            vehicle_index=hello.vehicle_id - 1, vehicle_id=hello.vehicle_id, link=link,
+            can_sender_id=hello.can_sender_id, tick_period_us=hello.tick_period_us,
+            process=self.processes[hello.vehicle_id],
+        )
+
+    def _restart_autopilot(self, vehicle_id: int) -> AutopilotEndpoint:
+        """The world's restart of vehicle_id (a fault's restart_at_s, a reboot): the same command
+        line again; returns its endpoint once its HELLO is in."""
+        old = self.processes[vehicle_id]
+        if old.poll() is None:
+            old.kill()  # it closed its lockstep socket; whatever is left of it goes
+            old.wait()
+        self.processes[vehicle_id] = spawn_autopilot(vehicle_id, self.scenario, self._lockstep_address, self.out_dir,
+                                                     self._boot_missions[vehicle_id], restart=True)
+        assert self.world is not None
+        self.say(f"fleet: vehicle {vehicle_id}: autopilot restarted at t={self.world.t_s:.2f} s, "
+                 f"pid {self.processes[vehicle_id].pid}")
+        return self._accept_hello({vehicle_id}, HELLO_TIMEOUT_S)
 
     def run(self) -> None:
         assert self.world is not None

@@ -112,6 +112,9 @@ def build_report(scenario: Scenario, world: World, run_log: RunLog, paths: Seque
             "autopilot_alive": bool(ap is not None and ap.alive),
             "dropped_at_s": (ap.dropped_at_us / US_PER_S) if ap and ap.dropped_at_us is not None else None,
             "drop_reason": ap.drop_reason if ap else "never connected",
+            # autopilot restarts (fault restart_at_s, reboots) and when it was down, simulated s
+            "restarts": w.restarts[vid],
+            "down": [list(window) for window in w.down_windows[vid]],
             "esc_timeouts": sum(e.timeouts for e in w.vbus[i].escs),
             "can_frames": run_log.can_frames[i],
             "can_rejected": dict(w.vbus[i].decoder.rejected),
@@ -217,6 +220,19 @@ def _fleet_lines(vehicles: dict[str, Any]) -> list[str]:
     return rows
 
 
+def down_lines(vehicles: dict[str, Any]) -> list[str]:
+    """One line per vehicle whose autopilot was ever down: each window and the restarts."""
+    rows = []
+    for vid, v in sorted(vehicles.items(), key=lambda kv: int(kv[0])):
+        windows = v.get("down") or []
+        if not windows:
+            continue
+        spans = ", ".join(f"t={a:.2f}-{b:.2f} s" if b is not None else f"from t={a:.2f} s to the end"
+                          for a, b in windows)
+        rows.append(f"vehicle {vid} down {spans}; {v.get('restarts', 0)} restart(s)")
+    return rows
+
+
 def summary_table(report: dict[str, Any]) -> str:
     """The per-vehicle table (the fleet's aggregates and worst vehicles beyond
     SUMMARY_TABLE_MAX_VEHICLES), the coordination result and the speed of the run, as text."""
@@ -229,6 +245,8 @@ def summary_table(report: dict[str, Any]) -> str:
                     f"error RMS {fleet['coordination_error_rms_m']:.3f} m, "
                     f"max {fleet['coordination_error_max_m']:.3f} m; "
                     f"{broadcasts} acoustic broadcasts")
+    downs = down_lines(vehicles)
+    rows += downs
     rows.append(separation_line(fleet))
     rtf = report["real_time_factor"]
     rows.append(f"simulated {report['sim_time_s']:.1f} s in {report['wall_time_s']:.1f} s wall: "

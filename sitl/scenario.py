@@ -72,6 +72,8 @@ class VehicleStart:
 class FaultSpec:
     vehicle: int
     kill_at_s: float
+    #: the launcher starts the killed autopilot again at this simulated time (None: it stays dead)
+    restart_at_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -273,6 +275,9 @@ class Scenario:
         for f in self.faults:
             if not 1 <= f.vehicle <= self.vehicles:
                 raise ValueError(f"fault names vehicle {f.vehicle}, fleet has {self.vehicles}")
+            if f.restart_at_s is not None and not f.restart_at_s > f.kill_at_s:
+                raise ValueError(f"[[faults]] vehicle {f.vehicle}: restart_at_s = {f.restart_at_s:g} must be "
+                                 f"after kill_at_s = {f.kill_at_s:g}")
         for k, sp in enumerate(self.spoof, start=1):
             if not isinstance(sp, SpoofSpec):
                 raise ValueError(f"[[spoof]] #{k} must be a table of {[f.name for f in fields(SpoofSpec)]}")

@@ -27,6 +27,13 @@ An autopilot that exits (its socket closes) or does not answer within
 simulated with whatever its ESCs do (they stop the thrusters after their command
 timeout).
 
+Restarts: a scenario fault's `restart_at_s`, and an autopilot that exited with
+messages.lockstep.REBOOT_EXIT_STATUS (it accepted MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN) REBOOT_BOOT_S
+of simulated time after its exit, are handed to `restart_autopilot` (the launcher's: it starts
+the process again and returns its endpoint once its HELLO is in). The world waits for it, so
+the restart lands at the same simulated time every run, and ticks the new process from then
+on. Each vehicle's restarts and down windows (simulated time) are kept for the report.
+
 With the scenario's optical link enabled, each vehicle's bus also has a pan servo
 (sitl.devices.pan_servo) turning its optical modem head, and the world steps the optical
 network (sitl.optical.network) after the physics, with each head's true position and beam
@@ -44,6 +51,7 @@ ESC and pan servo CAN frames, the run log through `RunLog`, and optical.csv.
 
 from __future__ import annotations
 
+import bisect
 import logging
 import subprocess
 from collections.abc import Callable
@@ -109,6 +117,10 @@ class AutopilotEndpoint:
 #: Frames from outside the lockstep (a user's cansend, a dropped autopilot's last frames) are
 #: picked up at this period of simulated time; frames of a live autopilot at each of its ticks.
 UNSYNCED_BUS_POLL_PERIOD_US = 50_000
+#: A rebooted autopilot is back this long (simulated) after it exited: a small board's boot.
+REBOOT_BOOT_S = 2.0
+#: Wall time to wait for the process of an autopilot whose socket closed, to read its exit status.
+EXIT_STATUS_WAIT_S = 5.0
 
 
 @dataclass
@@ -189,6 +201,14 @@ class World:
         self._log_period_us = round(US_PER_S / scenario.log_rate_hz)
         self._next_log_us = 0
         self._kills = sorted((round(f.kill_at_s * US_PER_S), f.vehicle) for f in scenario.faults)
+        # (time, vehicle id) of the restarts to come: the faults' and the reboots'
+        self._restarts = sorted((round(f.restart_at_s * US_PER_S), f.vehicle) for f in scenario.faults
+                                if f.restart_at_s is not None)
+        #: set by the launcher: start vehicle id's autopilot again, return its endpoint (HELLO read)
+        self.restart_autopilot: Callable[[int], AutopilotEndpoint] | None = None
+        #: vehicle id -> restarts done, and the windows [from_s, to_s] it was down (to_s None: still)
+        self.restarts: dict[int, int] = {vid: 0 for vid in range(1, n + 1)}
+        self.down_windows: dict[int, list[list[float | None]]] = {vid: [] for vid in range(1, n + 1)}
         self.pacer = Pacer(scenario.speedup)
         self._thruster_delay_us = round(thruster_params.delay_s * US_PER_S)
         # vehicle index -> (autopilot, tick time) of ticks sent whose DONE is not read yet
@@ -220,6 +240,8 @@ class World:
 
     def all_missions_complete(self) -> bool:
         live = self.live_autopilots()
+        if self._restarts:
+            return False  # a vehicle coming back has its mission to finish
         return bool(live) and all(ap.belief.mission_state == ls.MISSION_COMPLETE for ap in live)
 
     def run(self, duration_s: float) -> None:
@@ -346,7 +368,7 @@ class World:
             ap.link.send(ls.encode_tick(tick))
             self.ticks_sent += 1
         except OSError as exc:
-            self._drop(ap, t_us, f"lockstep send failed: {exc}")
+            self._drop(ap, t_us, f"lockstep send failed: {exc}", exited=True)
 
     def _collect(self, ap: AutopilotEndpoint, tick_t_us: int) -> None:
         """The autopilot's DONE for its tick at tick_t_us, then its CAN frames of that tick."""
@@ -379,7 +401,7 @@ class World:
             self._drop(ap, t_us, f"no answer within {self.scenario.lockstep_timeout_s} s (wall)")
             return
         except (ls.PeerClosed, OSError) as exc:
-            self._drop(ap, t_us, f"autopilot exited ({exc})")
+            self._drop(ap, t_us, f"autopilot exited ({exc})", exited=True)
             return
         except ls.ProtocolError as exc:
             self._drop(ap, t_us, f"protocol error: {exc}")
@@ -417,14 +439,28 @@ class World:
                 if vb.pan is not None:
                     vb.pan.on_transfer(t_us, decoded)
 
-    def _drop(self, ap: AutopilotEndpoint, t_us: int, reason: str) -> None:
+    def _drop(self, ap: AutopilotEndpoint, t_us: int, reason: str, exited: bool = False) -> None:
+        """``exited``: its socket closed, so its process is ending: a reboot is restarted."""
         if not ap.alive:
             return
         ap.alive = False
-        ap.drop_reason = reason
         ap.dropped_at_us = t_us
         ap.link.close()
+        self.down_windows[ap.vehicle_id].append([t_us / US_PER_S, None])
+        if exited and self._exit_status(ap) == ls.REBOOT_EXIT_STATUS:
+            reason = "rebooted (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN)"
+            bisect.insort(self._restarts, (t_us + round(REBOOT_BOOT_S * US_PER_S), ap.vehicle_id))
+        ap.drop_reason = reason
         log.warning("vehicle %d dropped from lockstep at t=%.2f s: %s", ap.vehicle_id, t_us / US_PER_S, reason)
+
+    @staticmethod
+    def _exit_status(ap: AutopilotEndpoint) -> int | None:
+        if ap.process is None:
+            return None
+        try:
+            return ap.process.wait(timeout=EXIT_STATUS_WAIT_S)
+        except subprocess.TimeoutExpired:
+            return None  # a process that closed its socket and lives on is not rebooting
 
     def _inject_faults(self, t_us: int) -> None:
         while self._kills and self._kills[0][0] <= t_us:
@@ -436,6 +472,25 @@ class World:
                 ap.process.kill()
                 ap.process.wait()
                 self._drop(ap, t_us, "killed by scenario fault injection")
+        while self._restarts and self._restarts[0][0] <= t_us:
+            _, vehicle_id = self._restarts.pop(0)
+            self._restart(vehicle_id, t_us)
+
+    def _restart(self, vehicle_id: int, t_us: int) -> None:
+        old = self.autopilots.get(vehicle_id - 1)
+        if old is not None and old.alive:
+            return  # never went down (its kill found it gone already, say)
+        if self.restart_autopilot is None:
+            log.warning("vehicle %d: no launcher to restart its autopilot", vehicle_id)
+            return
+        ap = self.restart_autopilot(vehicle_id)
+        ap.next_tick_us = t_us
+        self.attach(ap)
+        self.restarts[vehicle_id] += 1
+        windows = self.down_windows[vehicle_id]
+        if windows and windows[-1][1] is None:
+            windows[-1][1] = t_us / US_PER_S
+        log.warning("vehicle %d: autopilot restarted at t=%.2f s", vehicle_id, t_us / US_PER_S)
 
     # --------------------------------------------------------------- logging
     def _write_log(self, force: bool = False) -> None:
