@@ -35,3 +35,13 @@ def test_a_large_fleet_gets_aggregates_and_its_worst_vehicles_by_name():
     assert "least: v1 40.1 m, v2 40.2 m, v3 40.3 m" in text
     assert "down: v5 at t=60.0 s, v9 at t=60.0 s" in text
     assert "2.0x real time" in text
+
+
+def test_the_summary_says_when_each_vehicle_was_down_and_its_restarts():
+    report = _report(3)
+    report["vehicles"]["2"].update(restarts=1, down=[[150.0, 170.0]])
+    report["vehicles"]["3"].update(restarts=0, down=[[90.5, None]])
+    lines = summary_table(report).splitlines()
+    assert "vehicle 2 down t=150.00-170.00 s; 1 restart(s)" in lines
+    assert "vehicle 3 down from t=90.50 s to the end; 0 restart(s)" in lines
+    assert not any(line.startswith("vehicle 1 down") for line in lines)
