@@ -4,7 +4,8 @@ A scenario fault kills vehicle 2's autopilot and the launcher starts it again: t
 process rejoins the lockstep, reloads its mission and cooperative start from its own
 storage and carries on from where its navigation puts it, the formation re-converging.
 A ground station sets a parameter and reboots a vehicle with MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
-over pymavlink: its heartbeat stops and comes back, and the parameter holds.
+over pymavlink: its heartbeat stops and comes back, and the parameter holds. In a running
+mission the reboot is refused unless forced, and the forced one resumes the mission.
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from autopilot.mavlink.telemetry import DEFAULT_STREAM_RATES_HZ
+from autopilot.mavlink.command_server import REBOOT_FORCE_MAGIC
+from autopilot.mavlink.telemetry import CUSTOM_MODE_COOP, DEFAULT_STREAM_RATES_HZ
 from gcs_tools.client import param as param_proto
+from messages import lockstep as ls
 from messages.dialect import load
 from messages.ports import LOOPBACK_HOST
 from sitl.fleet import run_fleet
@@ -115,3 +118,53 @@ def test_a_parameter_holds_across_a_reboot_over_mavlink(tmp_path):
         finally:
             conn.close()
     assert f.report["vehicles"][str(vehicle)]["restarts"] == 1
+
+
+MISSION_SPEEDUP = 20.0
+MISSION_RUN_S = 36000.0
+REBOOTED = 2
+
+
+def _coop_heartbeat(conn, vehicle: int, deadline_s: float):
+    """The next HEARTBEAT of ``vehicle`` that says armed and in cooperative path following."""
+    while (hb := _recv_until(conn, "HEARTBEAT", deadline_s, heartbeat_to=vehicle)) is not None:
+        if hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == CUSTOM_MODE_COOP:
+            return hb
+    return None
+
+
+def test_a_reboot_in_a_running_mission_is_refused_unless_forced_and_the_mission_resumes(tmp_path):
+    sc = scenario(speedup=MISSION_SPEEDUP, duration_s=MISSION_RUN_S, can_port_base=41600, mavlink_port_base=21600)
+    with BackgroundFleet(sc, tmp_path / "run") as f:
+        conn = mavutil.mavlink_connection(f"udpout:{LOOPBACK_HOST}:{f.port(REBOOTED)}", source_system=254,
+                                          source_component=mav.MAV_COMP_ID_MISSIONPLANNER, dialect="common")
+        try:
+            deadline = time.monotonic() + REBOOT_WAIT_S
+            assert _coop_heartbeat(conn, REBOOTED, deadline) is not None
+            world = f.fleet.world
+            while world.t_s < sc.coop_start_s + 10.0 and time.monotonic() < deadline:
+                time.sleep(GCS_HEARTBEAT_EVERY_S)  # the mission runs
+            results = []
+            for force in (0.0, REBOOT_FORCE_MAGIC):
+                conn.mav.command_long_send(REBOOTED, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
+                                           0, 1, 0, 0, 0, 0, force, 0)
+                ack = None
+                while ack is None or ack.command != mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
+                    ack = _recv_until(conn, "COMMAND_ACK", deadline, heartbeat_to=REBOOTED)
+                    assert ack is not None, "no COMMAND_ACK for the reboot"
+                results.append(ack.result)
+            assert results == [mav.MAV_RESULT_TEMPORARILY_REJECTED, mav.MAV_RESULT_ACCEPTED]
+            while world.restarts[REBOOTED] == 0 and time.monotonic() < deadline:
+                time.sleep(GCS_HEARTBEAT_EVERY_S)
+            assert world.restarts[REBOOTED] == 1
+            (down_from_s, _), = world.down_windows[REBOOTED]
+            # the new process is armed and in cooperative path following again, further along
+            assert _coop_heartbeat(conn, REBOOTED, deadline) is not None
+            while world.t_s < down_from_s + 20.0 and time.monotonic() < deadline:
+                time.sleep(GCS_HEARTBEAT_EVERY_S)
+            ap = world.autopilots[REBOOTED - 1]
+            assert ap.alive and ap.belief.mission_state == ls.MISSION_ACTIVE
+            others = world.autopilots[0].belief.s_m
+            assert abs(ap.belief.s_m - others) < 10.0  # with the fleet, not back at the start
+        finally:
+            conn.close()
