@@ -112,6 +112,7 @@ class AutopilotEndpoint:
     pending_optical_power: list[ls.OpticalPower] = field(default_factory=list)
     belief: ls.Belief = ls.Belief()
     expected_can_count: int = 0
+    send_error: str = ""   # a TICK that could not be sent: the drop happens at its DONE
 
 
 #: Frames from outside the lockstep (a user's cansend, a dropped autopilot's last frames) are
@@ -368,7 +369,9 @@ class World:
             ap.link.send(ls.encode_tick(tick))
             self.ticks_sent += 1
         except OSError as exc:
-            self._drop(ap, t_us, f"lockstep send failed: {exc}", exited=True)
+            # Dropped when its DONE is due, as when the send succeeds and the read fails: which
+            # of the two sees an exiting autopilot's closed socket is the OS's timing.
+            ap.send_error = f"lockstep send failed: {exc}"
 
     def _collect(self, ap: AutopilotEndpoint, tick_t_us: int) -> None:
         """The autopilot's DONE for its tick at tick_t_us, then its CAN frames of that tick."""
@@ -394,6 +397,9 @@ class World:
 
     def _await_done(self, ap: AutopilotEndpoint, t_us: int) -> None:
         if not ap.alive:
+            return
+        if ap.send_error:
+            self._drop(ap, t_us, ap.send_error, exited=True)
             return
         try:
             reply = ap.link.recv()
