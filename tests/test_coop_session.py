@@ -84,6 +84,17 @@ def test_every_step_is_logged_and_sent_rows_have_non_negative_trigger():
     assert all(float(r["trigger_h"]) >= 0 for r in sent)
 
 
+def test_a_later_session_on_the_same_log_appends_rows_under_the_one_header(tmp_path):
+    path = tmp_path / "coord.csv"
+    for _ in range(2):  # the first boot's session, then the restarted process's
+        with open(path, "a", newline="") as log:
+            s, _link = session(mav.MEDUSA_COMMS_MODE_STATE_TRIGGERED, log=log)
+            run(s, START_S + 1.0)
+    lines = path.read_text().splitlines()
+    assert sum(line.startswith("t_s,") for line in lines) == 1
+    assert len(list(csv.DictReader(io.StringIO(path.read_text())))) == 20
+
+
 SHORT_PATH_M, LONG_PATH_M = 231.4, 1019.9   # the demo's lawnmower with 2 and with 8 legs
 NEIGHBOUR_AHEAD_M = 1.5
 

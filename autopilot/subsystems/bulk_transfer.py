@@ -165,7 +165,8 @@ class TransferLog:
 
     def __init__(self, out: TextIO | None) -> None:
         self._out = csv.writer(out, lineterminator="\n") if out is not None else None
-        if self._out is not None:
+        if self._out is not None and out is not None and out.tell() == 0:
+            # one header per file: after a restart the new process appends its rows
             self._out.writerow(TRANSFER_LOG_COLUMNS)
         # (partner, file) -> (started_s, resumes, attempts, state) last seen
         self._seen: dict[tuple[int, str], tuple[float, int, int, str]] = {}
