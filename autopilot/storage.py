@@ -11,7 +11,7 @@ mission again. This vehicle does the same with two files next to its parameter f
                                         mode, periodic rate), written when a start is accepted;
                                         removed when the mission is replaced, cleared or disarmed
 
-Every write is atomic (a temporary file, flushed and fsynced, then os.replace), so a SIGKILL at
+Every write is atomic (messages.atomic_file: a temporary file, flushed and fsynced, then os.replace), so a SIGKILL at
 any instant leaves the old file or the new one, never a part. A file that cannot be read back
 (hand-edited, from another version) is ignored with a warning: a bad file never stops a boot.
 
@@ -22,11 +22,11 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from autopilot.coop.session import CoopCommand
+from messages.atomic_file import write_atomic
 from messages.wpl import MissionItem, format_wpl, parse_wpl
 
 log = logging.getLogger("autopilot.storage")
@@ -35,23 +35,6 @@ MISSION_SUFFIX = "_mission.waypoints"
 COOP_SUFFIX = "_coop.txt"
 #: The cooperative start file's keys, in CoopCommand's order.
 COOP_KEYS = ("start_time_s", "formation_speed_per_s", "comms_mode", "periodic_rate_hz")
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Replace ``path`` with ``text`` so that a crash leaves the old or the new content, whole."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    # The rename itself is durable once the directory is synced.
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
 
 
 def format_coop(command: CoopCommand) -> str:
@@ -98,12 +81,14 @@ class VehicleStorage:
         """A newly accepted mission; the old cooperative start no longer applies to it."""
         self.clear_coop()
         if items:
-            atomic_write_text(self.mission_path, format_wpl(items))
+            self.mission_path.parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(self.mission_path, format_wpl(items))
         else:
             self.mission_path.unlink(missing_ok=True)
 
     def save_coop(self, command: CoopCommand) -> None:
-        atomic_write_text(self.coop_path, format_coop(command))
+        self.coop_path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(self.coop_path, format_coop(command))
 
     def clear_coop(self) -> None:
         self.coop_path.unlink(missing_ok=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from autopilot.coop.session import CoopCommand
-from autopilot.storage import VehicleStorage, atomic_write_text, format_coop, parse_coop
+from autopilot.storage import VehicleStorage, format_coop, parse_coop
 from messages.dialect import load
 
 from .vehicle_rig import mission_items
@@ -61,11 +61,3 @@ def test_coop_text_round_trips_and_rejects_unknown_keys():
         assert "line 5" in str(exc)
     else:
         raise AssertionError("an unknown key was accepted")
-
-
-def test_atomic_write_replaces_whole_and_leaves_no_temporary(tmp_path: Path):
-    target = tmp_path / "f.txt"
-    atomic_write_text(target, "old\n")
-    atomic_write_text(target, "new\n")
-    assert target.read_text() == "new\n"
-    assert [p.name for p in tmp_path.iterdir()] == ["f.txt"]
