@@ -174,7 +174,10 @@ def sweep_to_files(points: list[grid.RunPoint], job: SweepJob, args: argparse.Na
     write sweep.csv, summary.json and sweep.png of the rows it got; (rows, interrupted)."""
     out = Path(job.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    signal.signal(signal.SIGTERM, _raise_interrupt)  # a background sweep ignores SIGINT
+    # Both stop the sweep: SIGTERM (a background sweep ignores SIGINT), and SIGINT even when the
+    # shell that started the sweep had it ignored, so that Ctrl-C and kill -INT always work.
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    signal.signal(signal.SIGINT, _raise_interrupt)
     client = cluster = None
     try:
         client, cluster = connect(args)
