@@ -213,14 +213,18 @@ class MissionManager:
         verdict = self.start_refusal(start_s)
         if not verdict.accepted:
             return verdict
+        self._wait_for_start(start_s)
+        self._outbox.info(f"cooperative start at t={start_s:.2f} s")
+        return ACCEPTED
+
+    def _wait_for_start(self, start_s: float) -> None:
+        """Idle until ``start_s``, progress to be taken from navigation at the first control step."""
         self._state = ls.MISSION_IDLE
         self._s_m = 0.0
         self._s_initialised = False
         self._next_waypoint = 0
         self._paused = False
         self._start_at_s = start_s
-        self._outbox.info(f"cooperative start at t={start_s:.2f} s")
-        return ACCEPTED
 
     def resume_cooperative(self, start_s: float) -> CommandResult:
         """After a reboot: the cooperative mission that started (or starts) at ``start_s`` runs
@@ -228,13 +232,8 @@ class MissionManager:
         if self._mission is None:
             return refused("no mission")
         self._armed = True
-        self._state = ls.MISSION_IDLE
-        self._s_m = 0.0
-        self._s_initialised = False
+        self._wait_for_start(start_s)
         self._resumed = True
-        self._next_waypoint = 0
-        self._paused = False
-        self._start_at_s = start_s
         self._outbox.info(f"resuming the cooperative mission started at t={start_s:.2f} s")
         return ACCEPTED
 
