@@ -39,7 +39,7 @@ from messages.units import US_PER_S
 from messages.wpl import write_wpl
 from sitl.devices.pan_servo import PanServoNode, PanServoParams
 
-from .can_world import DELIVERY_GUARD_S, bus_pair
+from .can_world import DELIVERY_GUARD_S
 
 OWN_ID = 2
 CRUISE_M_S = 0.5
@@ -83,14 +83,6 @@ class Target:
 
     def pan_target_rad(self) -> float | None:
         return self.rad
-
-
-@pytest.fixture
-def buses(request: pytest.FixtureRequest):
-    autopilot_bus, world_bus = bus_pair("virtual", request.node.nodeid)
-    yield autopilot_bus, world_bus
-    autopilot_bus.shutdown()
-    world_bus.shutdown()
 
 
 class PanRig:

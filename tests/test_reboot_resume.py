@@ -11,20 +11,11 @@ from autopilot.storage import VehicleStorage
 from messages import lockstep as ls
 from messages.dialect import load
 
-from .can_world import bus_pair
 from .test_ground_link import ack, command, texts
 from .vehicle_rig import VehicleRig, mission_items
 
 mav = load()
 REBOOT = mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN
-
-
-@pytest.fixture
-def buses(request: pytest.FixtureRequest):
-    autopilot_bus, world_bus = bus_pair("virtual", request.node.nodeid)
-    yield autopilot_bus, world_bus
-    autopilot_bus.shutdown()
-    world_bus.shutdown()
 
 
 def _running(rig: VehicleRig) -> None:

@@ -22,20 +22,11 @@ from messages.survey_record import (
     ping_payload,
 )
 
-from .can_world import bus_pair
 from .vehicle_rig import CRUISE_M_S, VEHICLE_ID, VehicleRig, make_params, mission_items
 
 #: Short files, so that a test sees several close within a few simulated seconds.
 FILE_S = 2.0
 RECORD_FOR_S = 7.0
-
-
-@pytest.fixture
-def buses(request: pytest.FixtureRequest):
-    autopilot_bus, world_bus = bus_pair("virtual", request.node.nodeid)
-    yield autopilot_bus, world_bus
-    autopilot_bus.shutdown()
-    world_bus.shutdown()
 
 
 class Seen:

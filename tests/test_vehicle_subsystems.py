@@ -23,7 +23,6 @@ from messages.dialect import load
 from messages.geodesy import DEFAULT_ORIGIN
 from sitl.devices.esc import EscParams
 
-from .can_world import bus_pair
 from .vehicle_rig import CRUISE_M_S, VehicleRig, mission_items
 
 mav = load()
@@ -32,14 +31,6 @@ VEHICLE_TASKS = [("control", "CTRL_RATE_HZ"), ("etc_check", "ETC_CHECK_HZ"),
                  ("alignment", "OPT_PAN_RATE_HZ"), ("pan_command", "OPT_PAN_RATE_HZ")]
 #: Rows of the subsystems autopilot.main adds only with an option, documented after those.
 OPTIONAL_TASKS = [("survey_record", "SURVEY_PING_HZ")]
-
-
-@pytest.fixture
-def buses(request: pytest.FixtureRequest):
-    autopilot_bus, world_bus = bus_pair("virtual", request.node.nodeid)
-    yield autopilot_bus, world_bus
-    autopilot_bus.shutdown()
-    world_bus.shutdown()
 
 
 @pytest.fixture
