@@ -189,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.fs_root is not None:
             (args.fs_root / UPLOAD_DIR / UPLOAD_PATHS_DIR).mkdir(parents=True, exist_ok=True)
             # The vehicle is built below; the recorder reads its status only once ticks run.
-            recorder = SurveyRecorder(params, args.vehicle_id, args.fs_root, lambda: vehicle.status())
+            recorder = SurveyRecorder(params, args.vehicle_id, args.fs_root, lambda: vehicle.mission_and_navigation())
             extra_subsystems.append(recorder)
     except (ValueError, OSError) as exc:
         print(f"autopilot {args.vehicle_id}: {exc}", file=sys.stderr)

@@ -70,10 +70,22 @@ class VehicleStatus:
     bulk: BulkStatus = BulkStatus()            # bulk data over the optical link (none without it)
 
 
+@dataclass(frozen=True)
+class MissionNavigationView:
+    """The mission and navigation parts of a `VehicleStatus`, for readers that need no more
+    (the survey recorder): the same values, without building the other parts."""
+
+    mission: MissionStatus
+    navigation: NavigationStatus
+
+
 class VehicleInterface(Protocol):
     """All that a ground link (or a test) may do with a vehicle."""
 
     def status(self) -> VehicleStatus: ...
+    def mission_status(self) -> MissionStatus:
+        """``status().mission``, possibly cheaper."""
+        ...
     def drain_outbox(self) -> tuple[VehicleEvent, ...]:
         """Events since the last call, in the order they happened."""
         ...
@@ -167,6 +179,17 @@ class Vehicle:
                 self.alignment.status() if self.alignment is not None else OpticalHeadStatus(),
                 bulk=self.bulk.status() if self.bulk is not None else BulkStatus())
         return self._status
+
+    def mission_status(self) -> MissionStatus:
+        """``status().mission``, without building the other parts when the snapshot is stale
+        (each part is a pure read of its subsystem, so the value is the same either way)."""
+        return self._status.mission if self._status is not None else self.mission.status()
+
+    def mission_and_navigation(self) -> MissionNavigationView:
+        """``status()``'s mission and navigation parts, built alone when the snapshot is stale."""
+        if self._status is not None:
+            return MissionNavigationView(self._status.mission, self._status.navigation)
+        return MissionNavigationView(self.mission.status(), self.navigation.status())
 
     def drain_outbox(self) -> tuple[VehicleEvent, ...]:
         return self._outbox.drain()

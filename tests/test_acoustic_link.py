@@ -11,7 +11,7 @@ from autopilot.links.acoustic_link import COORD_FRAME_MAX_BYTES, SIGNED_COORD_FR
 from autopilot.links.acoustic_signing import signing_ticks
 from autopilot.mavlink.endpoint import SIGNING_SIM_EPOCH_TICKS
 from messages import lockstep as ls
-from messages.coord_reject import COORD_REJECT_REASONS
+from messages.coord_reject import COORD_REJECT_REASONS, counts_by_reason
 
 
 def frame_from(sender: int, gamma: float, t_us: int) -> bytes:
@@ -135,3 +135,15 @@ def test_rejected_counts_follow_the_declared_reasons():
 
 def test_a_vehicle_without_a_key_still_reads_signed_frames():
     assert AcousticLink(2).receive(ls.ModemRx(2_000_000, signed_frame(3, 0.5, 1_000_000))).gamma == 0.5
+
+
+def test_the_counts_by_reason_follow_each_new_refusal():
+    link = AcousticLink(2)
+    before = link.rejected_counts()
+    link.receive(ls.ModemRx(2_000_000, HEARTBEAT))
+    link.receive(ls.ModemRx(2_100_000, b""))
+    link.receive(ls.ModemRx(2_200_000, b""))
+    counts = counts_by_reason(link.rejected_counts())
+    assert sum(before) == 0
+    assert counts["other_message"] == 1 and counts["not_mavlink2"] == 2
+    assert link.rejected_total() == 3

@@ -317,3 +317,14 @@ def test_vehicle_mission_knows_where_each_item_lies():
 def test_vehicle_mission_refuses_what_it_cannot_fly():
     with pytest.raises(ValueError, match="home"):
         vehicle_mission([], DEFAULT_ORIGIN, CRUISE_M_S)
+
+
+def test_the_narrow_status_views_equal_the_full_snapshot_while_it_is_stale_or_kept(rig):
+    started(rig).run_until(2.0)
+    vehicle = rig.vehicle
+    vehicle.on_tick(ls.Tick(10_000, 2_000_000, 0, 0, ()))   # marks the snapshot stale
+    view, mission = vehicle.mission_and_navigation(), vehicle.mission_status()
+    full = vehicle.status()
+    assert (view.mission, view.navigation, mission) == (full.mission, full.navigation, full.mission)
+    kept = vehicle.mission_and_navigation()
+    assert (kept.mission, kept.navigation) == (full.mission, full.navigation)

@@ -62,6 +62,9 @@ class AcousticLink:
         self.tx_frames = 0
         self.rx_frames = 0
         self.rx_rejected: Counter[str] = Counter()
+        # rejected_counts() by reason, kept until the next refusal (the status of every tick
+        # reads it, and refusals are rare)
+        self._rejected_by_reason: tuple[int, ...] | None = None
         self.modem_status = ls.ModemStatus()
 
     # ------------------------------------------------------------------ send
@@ -79,7 +82,13 @@ class AcousticLink:
 
     def rejected_counts(self) -> tuple[int, ...]:
         """The refusals by reason, in the order of messages.coord_reject (for the lockstep belief)."""
-        return tuple(self.rx_rejected[r] for r in COORD_REJECT_REASONS)
+        if self._rejected_by_reason is None:
+            self._rejected_by_reason = tuple(self.rx_rejected[r] for r in COORD_REJECT_REASONS)
+        return self._rejected_by_reason
+
+    def rejected_total(self) -> int:
+        """Every refusal since boot, whatever its reason."""
+        return sum(self.rejected_counts())
 
     def take_outbox(self) -> tuple[bytes, ...]:
         out, self._outbox = tuple(self._outbox), []
@@ -93,6 +102,7 @@ class AcousticLink:
             reason = self._signing.check(rx.data, msg.get_srcSystem(), msg.get_srcComponent(), rx.rx_t_us)
         if reason is not None:
             self.rx_rejected[reason] += 1
+            self._rejected_by_reason = None
             return None
         self.rx_frames += 1
         return CoordSample(msg.get_srcSystem(), float(msg.gamma), msg.time_boot_ms / 1000.0, rx.rx_t_us / US_PER_S)

@@ -88,7 +88,7 @@ class Coordination:
     def status(self) -> CoordinationStatus:
         link = self._link
         return CoordinationStatus(self._session is not None, link.modem_status, link.rx_frames,
-                                  sum(link.rx_rejected.values()), link.rejected_counts())
+                                  link.rejected_total(), link.rejected_counts())
 
     # ------------------------------------------------------------ Subsystem
     def tasks(self) -> list[Task]:
