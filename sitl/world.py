@@ -317,6 +317,9 @@ class World:
         self.t_us = t_us + self.dt_us
         self._check_separation()
         for i, suite in enumerate(self.sensors):
+            due_us = suite.next_due_us
+            if due_us is None or self.t_us < due_us:
+                continue  # most physics steps: no sensor of this vehicle reads
             ap = self.autopilots.get(i)
             readings = suite.sample(self.t_us, self.state[i])
             if ap is not None and ap.alive and readings:

@@ -46,8 +46,8 @@ from autopilot.params import ParamStore
 from autopilot.scheduler import US_PER_S, Task
 from autopilot.storage import VehicleStorage
 from autopilot.subsystems.base import CommandResult, ItemReached, StatusText
-from autopilot.subsystems.mission_manager import FIRST_ITEM, vehicle_mission
-from autopilot.vehicle import VehicleInterface, VehicleStatus
+from autopilot.subsystems.mission_manager import FIRST_ITEM, MissionStatus, vehicle_mission
+from autopilot.vehicle import VehicleInterface
 from messages import lockstep as ls
 from messages.dialect import load
 from messages.geodesy import GeodeticOrigin
@@ -166,7 +166,8 @@ class GroundLink:
     def report(self) -> None:
         """Mission progress and vehicle events since the last call, then requested messages."""
         self._snapshot = None  # after the tick's tasks: requested messages see their result
-        self.mission.mission_state = self._mission_state(self.vehicle.status())
+        # Only the mission part: a full status build here would be thrown away by the tick's tasks.
+        self.mission.mission_state = self._mission_state(self.vehicle.mission_status())
         events = self.vehicle.drain_outbox()
         # Progress first, then texts: a ground station shows the item reached before the words.
         for event in events:
@@ -216,7 +217,7 @@ class GroundLink:
             ground_speed_m_s=e.ground_speed_m_s if e else 0.0,
             mission_seq=self.mission.current_seq,
             mission_count=len(self.mission.items),
-            mission_state=self._mission_state(status),
+            mission_state=self._mission_state(status.mission),
             battery_voltage_V=status.escs.battery_voltage_V,
             battery_current_A=status.escs.battery_current_A,
             escs_healthy=not escs_lost,
@@ -230,8 +231,7 @@ class GroundLink:
             bulk_bytes_tx=status.bulk.bytes_tx,
         )
 
-    def _mission_state(self, status: VehicleStatus) -> int:
-        m = status.mission
+    def _mission_state(self, m: MissionStatus) -> int:
         if not self.mission.items:
             return mav.MISSION_STATE_NO_MISSION
         if m.state == ls.MISSION_COMPLETE:
@@ -241,7 +241,7 @@ class GroundLink:
         return mav.MISSION_STATE_NOT_STARTED
 
     def _mission_current(self) -> Any:
-        self.mission.mission_state = self._mission_state(self.vehicle.status())
+        self.mission.mission_state = self._mission_state(self.vehicle.mission_status())
         return self.mission.current_message()
 
     def _coord_state(self) -> Any:

@@ -118,8 +118,11 @@ class AcousticNetwork:
                 self._inbox[i].extend(ls.ModemRx(rx_us, payload) for payload, rx_us in received)
 
     def take_received(self, vehicle: int) -> tuple[ls.ModemRx, ...]:
-        out, self._inbox[vehicle] = tuple(self._inbox[vehicle]), []
-        return out
+        inbox = self._inbox[vehicle]
+        if not inbox:
+            return ()  # most physics steps: nothing arrived (no new list each step)
+        self._inbox[vehicle] = []
+        return tuple(inbox)
 
     def status(self, vehicle: int) -> ls.ModemStatus:
         if self.ideal:

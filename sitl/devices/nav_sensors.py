@@ -149,6 +149,11 @@ class NavSensorSuite:
         self._noise_i += 1
         return value
 
+    @property
+    def next_due_us(self) -> int | None:
+        """When the next reading is due (None: no sensor is on): `sample` before then returns []."""
+        return self._next_any
+
     def sample(self, t_us: int, truth_row: np.ndarray) -> list[Reading]:
         """Readings due at ``t_us`` (often none), from the true state row (6,)."""
         next_any = self._next_any
