@@ -32,8 +32,19 @@ from pathlib import Path
 AUTOPILOT_MODULE = "autopilot.main"
 #: Imported by the fork server: the autopilot, and the default control designs (see it).
 PRELOAD_MODULE = "autopilot.preload"
+#: Also imported by the fork server when the launcher runs as ``python -m sitl.fleet`` (see it).
+LAUNCHER_PRELOAD_MODULE = "sitl.launcher_preload"
+LAUNCHER_MODULE = "sitl.fleet"
 _context = multiprocessing.get_context("forkserver")
-_context.set_forkserver_preload([PRELOAD_MODULE])
+
+
+def _preload_modules() -> list[str]:
+    main_spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    launcher = getattr(main_spec, "name", None) == LAUNCHER_MODULE
+    return [PRELOAD_MODULE, *([LAUNCHER_PRELOAD_MODULE] if launcher else [])]
+
+
+_context.set_forkserver_preload(_preload_modules())
 #: Every autopilot forked in this process and not yet seen to have ended: the fork server
 #: lives as long as any of them (each holds its "alive" pipe), so it is stopped only after.
 _forked: set[AutopilotProcess] = set()
