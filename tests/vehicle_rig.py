@@ -61,6 +61,9 @@ class FakeEndpoint:
     def send(self, msg: Any, now_us: int) -> None:
         self.sent.append(msg)
 
+    def send_fields(self, encoder: Any, values: tuple, now_us: int) -> None:
+        self.sent.append(encoder.message(values))
+
     def take(self, kind: str | None = None) -> list[Any]:
         """Messages sent since the last take (only those of type ``kind`` if given)."""
         out, self.sent = self.sent, []

@@ -40,6 +40,7 @@ from autopilot.coop.session import CoopCommand
 from autopilot.mavlink import telemetry
 from autopilot.mavlink.command_server import REBOOT_FORCE_MAGIC, CommandServer
 from autopilot.mavlink.endpoint import MavlinkEndpoint
+from autopilot.mavlink.frame_encoder import FrameEncoder
 from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.param_server import PARAM_PROTOCOL_CAPABILITIES, ParamServer
 from autopilot.params import ParamStore
@@ -102,20 +103,29 @@ class GroundLink:
         self.loop_rate_hz = float(params["SCHED_LOOP_HZ"])
         # message id -> (scheduler task, default rate Hz)
         self.streams: dict[int, tuple[Task, float]] = {}
+        # Messages sent from their field values (the endpoint packs them without a message
+        # object): message id -> (encoder, values or None when there is nothing to send).
+        self._field_builders: dict[int, tuple[FrameEncoder, Callable[[], tuple | None]]] = {
+            cls.id: (FrameEncoder(cls), build) for cls, build in (
+                (mav.MAVLink_heartbeat_message, lambda: telemetry.heartbeat_fields(self.snapshot(), mav)),
+                (mav.MAVLink_sys_status_message, lambda: telemetry.sys_status_fields(self.snapshot(), mav)),
+                (mav.MAVLink_attitude_message, lambda: telemetry.attitude_fields(self.snapshot())),
+                (mav.MAVLink_local_position_ned_message,
+                 lambda: telemetry.local_position_ned_fields(self.snapshot())),
+                (mav.MAVLink_global_position_int_message,
+                 lambda: telemetry.global_position_int_fields(self.snapshot(), self.origin)),
+                (mav.MAVLink_mission_current_message, self._mission_current),
+                (mav.MAVLink_system_time_message, self._system_time),
+                (mav.MAVLink_medusa_coord_state_message, self._coord_state),
+                (mav.MAVLink_medusa_modem_status_message, self._modem_status),
+                (mav.MAVLink_medusa_optical_status_message,
+                 lambda: telemetry.medusa_optical_status_fields(self.snapshot())),
+            )}
+        # The rest are built as message objects (they have array fields, and are rare).
         self._builders: dict[int, Callable[[], Any]] = {
-            mav.MAVLINK_MSG_ID_HEARTBEAT: lambda: telemetry.heartbeat(self.snapshot()),
-            mav.MAVLINK_MSG_ID_SYS_STATUS: lambda: telemetry.sys_status(self.snapshot()),
-            mav.MAVLINK_MSG_ID_ATTITUDE: lambda: telemetry.attitude(self.snapshot()),
-            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: lambda: telemetry.local_position_ned(self.snapshot()),
-            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda: telemetry.global_position_int(self.snapshot(), self.origin),
-            mav.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
             mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda: telemetry.autopilot_version(
                 sysid, PARAM_PROTOCOL_CAPABILITIES),
-            mav.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
             mav.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
-            mav.MAVLINK_MSG_ID_MEDUSA_COORD_STATE: self._coord_state,
-            mav.MAVLINK_MSG_ID_MEDUSA_MODEM_STATUS: self._modem_status,
-            mav.MAVLINK_MSG_ID_MEDUSA_OPTICAL_STATUS: lambda: telemetry.medusa_optical_status(self.snapshot()),
         }
 
     # ------------------------------------------------------------ scheduler
@@ -203,7 +213,7 @@ class GroundLink:
         return telemetry.VehicleSnapshot(
             time_boot_ms=self.t_us // (US_PER_S // MS_PER_S),
             armed=armed,
-            system_status=telemetry.derive_system_status(armed, active, critical=armed and escs_lost),
+            system_status=telemetry.derive_system_status(armed, active, critical=armed and escs_lost, mav=mav),
             mission_active=active,
             coop_active=active and status.coordination.cooperative,
             nav_valid=bool(e is not None and e.valid),
@@ -240,25 +250,24 @@ class GroundLink:
             return mav.MISSION_STATE_PAUSED if m.paused else mav.MISSION_STATE_ACTIVE
         return mav.MISSION_STATE_NOT_STARTED
 
-    def _mission_current(self) -> Any:
+    def _mission_current(self) -> tuple:
         self.mission.mission_state = self._mission_state(self.vehicle.status())
-        return self.mission.current_message()
+        return self.mission.current_fields()
 
-    def _coord_state(self) -> Any:
+    def _coord_state(self) -> tuple:
         """gamma = s / L now (the value a coordination broadcast would carry)."""
         m = self.vehicle.status().mission
         gamma = m.s_m / m.path_length_m if m.loaded else 0.0
-        return mav.MAVLink_medusa_coord_state_message(self.t_us // (US_PER_S // MS_PER_S), gamma)
+        return (self.t_us // (US_PER_S // MS_PER_S), gamma)
 
-    def _modem_status(self) -> Any:
+    def _modem_status(self) -> tuple:
         c = self.vehicle.status().coordination
-        return mav.MAVLink_medusa_modem_status_message(
-            self.t_us // (US_PER_S // MS_PER_S), c.modem.sent, c.modem.dropped, c.rx_frames,
-            c.rx_rejected, c.modem.queue_len)
+        return (self.t_us // (US_PER_S // MS_PER_S), c.modem.sent, c.modem.dropped, c.rx_frames,
+                c.rx_rejected, c.modem.queue_len)
 
-    def _system_time(self) -> Any:
+    def _system_time(self) -> tuple:
         # No wall clock on the vehicle: time_unix_usec 0 means "unknown" (common.xml).
-        return mav.MAVLink_system_time_message(0, self.t_us // (US_PER_S // MS_PER_S))
+        return (0, self.t_us // (US_PER_S // MS_PER_S))
 
     def _home_position(self) -> Any:
         items = self.mission.items
@@ -267,7 +276,17 @@ class GroundLink:
             round(lat_deg * 1e7), round(lon_deg * 1e7), 0, 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
             self.t_us)
 
+    def _can_build(self, msg_id: int) -> bool:
+        return msg_id in self._field_builders or msg_id in self._builders
+
     def _send_built(self, msg_id: int) -> None:
+        fields = self._field_builders.get(msg_id)
+        if fields is not None:
+            encoder, build = fields
+            values = build()
+            if values is not None:  # e.g. no position until navigation is valid
+                self.endpoint.send_fields(encoder, values, self.t_us)
+            return
         msg = self._builders[msg_id]()
         if msg is not None:  # e.g. no position until navigation is valid
             self.endpoint.send(msg, self.t_us)
@@ -364,7 +383,7 @@ class GroundLink:
 
     def set_message_interval(self, msg_id: int, interval_us: int) -> int:
         if msg_id not in self.streams:
-            return mav.MAV_RESULT_UNSUPPORTED if msg_id not in self._builders else mav.MAV_RESULT_DENIED
+            return mav.MAV_RESULT_UNSUPPORTED if not self._can_build(msg_id) else mav.MAV_RESULT_DENIED
         task, default_hz = self.streams[msg_id]
         if interval_us == INTERVAL_DISABLED_US:
             task.enabled = False
@@ -382,13 +401,13 @@ class GroundLink:
 
     def get_message_interval(self, msg_id: int) -> tuple[int, int]:
         if msg_id not in self.streams:
-            return (mav.MAV_RESULT_ACCEPTED, INTERVAL_DEFAULT_US) if msg_id in self._builders \
+            return (mav.MAV_RESULT_ACCEPTED, INTERVAL_DEFAULT_US) if self._can_build(msg_id) \
                 else (mav.MAV_RESULT_UNSUPPORTED, INTERVAL_DEFAULT_US)
         task, _ = self.streams[msg_id]
         return mav.MAV_RESULT_ACCEPTED, (task.period_us if task.enabled else INTERVAL_DISABLED_US)
 
     def request_message(self, msg_id: int, params: tuple[float, ...]) -> int:
-        if msg_id not in self._builders:
+        if not self._can_build(msg_id):
             return mav.MAV_RESULT_UNSUPPORTED
         self._requested.append(msg_id)
         return mav.MAV_RESULT_ACCEPTED

@@ -29,6 +29,10 @@ raise. MAVLink 1 frames are accepted (counted in ``rx_mavlink1``) when signing i
 the spec asks MAVLink 2 systems to read both and a v1 HEARTBEAT costs nothing; with signing on
 they are unsigned by construction and follow the unsigned rule. Everything we send is MAVLink 2.
 
+Sending.  ``send`` packs a pymavlink message; ``send_fields`` takes a message's field values and,
+unsigned, packs them with autopilot.mavlink.frame_encoder (the same bytes, without building the
+message object: telemetry streams use it); signed, it builds the message and calls ``send``.
+
 Signing (https://mavlink.io/en/guide/message_signing.html), with pymavlink's implementation:
 with a 32-byte key everything we send is signed (pymavlink's ``sign_packet`` via ``pack``), and
 received frames are checked with pymavlink's ``MAVLink.check_signature`` (timestamp per stream
@@ -54,6 +58,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from autopilot.mavlink.frame_encoder import FrameEncoder
 from messages.dialect import MAVLINK_ID_MAX, SOURCE_SYSTEM_MIN, load
 from messages.ports import GCS_PORT, LOOPBACK_HOST, MAVLINK_PORT_BASE, mavlink_port
 from messages.signing_key import SIGNING_KEY_BYTES
@@ -348,6 +353,25 @@ class MavlinkEndpoint:
         except Exception:  # struct.error / MAVError: a field out of its wire range
             self.counters.tx_encode_errors += 1
             return
+        self._transmit(frame, now_us)
+
+    def send_fields(self, encoder: FrameEncoder, values: tuple, now_us: int) -> None:
+        """``send(encoder.message(values), now_us)``, the same bytes, without the message object
+        when the frame is unsigned (the lean encoder); signed frames are packed by pymavlink."""
+        if self._signing_key is not None:
+            self.send(encoder.message(values), now_us)
+            return
+        if self._closed:
+            return
+        try:
+            frame = encoder.frame(values, self._tx.seq, self.system_id, self.component_id)
+        except Exception:  # struct.error: a field out of its wire range, as in send()
+            self.counters.tx_encode_errors += 1
+            return
+        self._transmit(frame, now_us)
+
+    def _transmit(self, frame: bytes, now_us: int) -> None:
+        """One packed frame: to every peer and the GCS address, and into the tlog."""
         # MAVLink.pack does not advance the sequence number (MAVLink.send does); we do.
         self._tx.seq = (self._tx.seq + 1) % SEQ_MODULUS
         self.counters.tx_frames += 1

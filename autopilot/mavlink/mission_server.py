@@ -94,6 +94,14 @@ from messages.wpl import MissionItem
 
 mav = load()
 
+#: MISSION_CURRENT's fields we fill, in the order of common.xml (a dialect may lack the later
+#: ones, never an earlier one: fields are only ever added at the end).
+_CURRENT_FIELDS = ("seq", "total", "mission_state", "mission_mode")
+_CURRENT_DIALECT_FIELDS = tuple(mav.MAVLink_mission_current_message.fieldnames)
+_CURRENT_FIELD_COUNT = sum(name in _CURRENT_DIALECT_FIELDS for name in _CURRENT_FIELDS)
+if _CURRENT_DIALECT_FIELDS[:_CURRENT_FIELD_COUNT] != _CURRENT_FIELDS[:_CURRENT_FIELD_COUNT]:
+    raise ImportError("the dialect's MISSION_CURRENT fields are not in common.xml's order")
+
 #: Largest mission accepted (home included); a lawnmower survey needs a few dozen items.
 MAX_MISSION_ITEMS = 1000
 #: Waypoints farther than this from the origin are refused: the vehicle's local frame and
@@ -303,11 +311,12 @@ class MissionServer:
 
     def current_message(self) -> MissionMessage:
         """MISSION_CURRENT for the present state, with the fields this dialect has."""
+        return mav.MAVLink_mission_current_message(*self.current_fields())
+
+    def current_fields(self) -> tuple[int, ...]:
+        """MISSION_CURRENT's field values for the present state (the message's arguments)."""
         total = len(self.items) - 1 if self.items else MISSION_TOTAL_NO_MISSION
-        values = {"seq": self.current_seq, "total": total,
-                  "mission_state": self.mission_state, "mission_mode": self.mission_mode}
-        cls = mav.MAVLink_mission_current_message
-        return cls(**{k: v for k, v in values.items() if k in cls.fieldnames})
+        return (self.current_seq, total, self.mission_state, self.mission_mode)[:_CURRENT_FIELD_COUNT]
 
     # ------------------------------------------------------------------ builders
     def _ack(self, partner: Partner, result: int,

@@ -3,7 +3,9 @@
 Reads:  a frozen VehicleSnapshot (the ground link builds it from the vehicle's status snapshot:
         navigation estimate, mission state, ESC status) and, for GLOBAL_POSITION_INT, the
         mission's GeodeticOrigin.
-Writes: MAVLink message objects of the project dialect (nothing is sent here).
+Writes: MAVLink message objects of the project dialect (nothing is sent here); the
+        ``*_fields`` functions give the same messages' field values (the arguments of the
+        dialect's ``*_encode``), which the ground link packs without building the objects.
 Parameters: DEFAULT_STREAM_RATES_HZ (message name -> rate), the custom_mode values below,
         REQUIRED_CAPABILITIES, STATUSTEXT_DEFAULT_ID, MAX_STATUSTEXT_CHUNKS.
 
@@ -175,6 +177,12 @@ def _finite(*values: float) -> bool:
 def heartbeat(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
     """HEARTBEAT of a MEDUSA autopilot (see the module docstring for each field)."""
     mav = mav or load()
+    return _encoder(mav).heartbeat_encode(*heartbeat_fields(snap, mav))
+
+
+def heartbeat_fields(snap: VehicleSnapshot, mav: ModuleType | None = None) -> tuple:
+    """HEARTBEAT's field values, the arguments of ``heartbeat_encode``."""
+    mav = mav or load()
     base_mode = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if snap.armed:
         base_mode |= mav.MAV_MODE_FLAG_SAFETY_ARMED
@@ -186,8 +194,7 @@ def heartbeat(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
         custom_mode = CUSTOM_MODE_COOP
     else:
         custom_mode = CUSTOM_MODE_AUTO
-    return _encoder(mav).heartbeat_encode(
-        mav.MAV_TYPE_SUBMARINE, mav.MAV_AUTOPILOT_GENERIC, base_mode, custom_mode, snap.system_status)
+    return (mav.MAV_TYPE_SUBMARINE, mav.MAV_AUTOPILOT_GENERIC, base_mode, custom_mode, snap.system_status)
 
 
 def sys_status(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
@@ -200,6 +207,12 @@ def sys_status(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
     Healthy: sensors and loops while the navigation estimate is valid; motors when every ESC
     reports.
     """
+    mav = mav or load()
+    return _encoder(mav).sys_status_encode(*sys_status_fields(snap, mav))
+
+
+def sys_status_fields(snap: VehicleSnapshot, mav: ModuleType | None = None) -> tuple:
+    """SYS_STATUS's field values, the arguments of ``sys_status_encode`` (see sys_status)."""
     mav = mav or load()
     sensors = mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_SENSOR_3D_MAG | mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
     loops = (mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mav.MAV_SYS_STATUS_SENSOR_YAW_POSITION
@@ -217,22 +230,26 @@ def sys_status(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
     remaining = snap.battery_remaining_pct
     remaining_pct = (_clamp(remaining, 0, PERCENT_MAX)
                      if remaining is not None and math.isfinite(remaining) else UNKNOWN_SIGNED)
-    return _encoder(mav).sys_status_encode(
-        present, enabled, health,
-        _clamp(snap.load_pct * DPCT_PER_PCT, 0, LOAD_MAX_DPCT),
-        voltage_mV, current_cA, remaining_pct,
-        _clamp(snap.comm_drop_rate_pct * CPCT_PER_PCT, 0, DROP_RATE_MAX_CPCT),
-        _clamp(snap.comm_errors, 0, UINT16_MAX),
-        0, 0, 0, 0)
+    return (present, enabled, health,
+            _clamp(snap.load_pct * DPCT_PER_PCT, 0, LOAD_MAX_DPCT),
+            voltage_mV, current_cA, remaining_pct,
+            _clamp(snap.comm_drop_rate_pct * CPCT_PER_PCT, 0, DROP_RATE_MAX_CPCT),
+            _clamp(snap.comm_errors, 0, UINT16_MAX),
+            0, 0, 0, 0)
 
 
 def attitude(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any | None:
     """ATTITUDE: roll = pitch = 0 (3-DOF surface model), yaw wrapped to -pi..pi, yaw rate."""
     mav = mav or load()
+    fields = attitude_fields(snap)
+    return None if fields is None else _encoder(mav).attitude_encode(*fields)
+
+
+def attitude_fields(snap: VehicleSnapshot) -> tuple | None:
+    """ATTITUDE's field values (see attitude); None while navigation is not valid."""
     if not snap.nav_valid or not _finite(snap.psi_rad, snap.r_rad_s):
         return None
-    return _encoder(mav).attitude_encode(
-        _time_boot_ms(snap), 0.0, 0.0, _wrap_pi(snap.psi_rad), 0.0, 0.0, snap.r_rad_s)
+    return (_time_boot_ms(snap), 0.0, 0.0, _wrap_pi(snap.psi_rad), 0.0, 0.0, snap.r_rad_s)
 
 
 def _velocity_ne_m_s(snap: VehicleSnapshot) -> tuple[float, float]:
@@ -243,12 +260,17 @@ def _velocity_ne_m_s(snap: VehicleSnapshot) -> tuple[float, float]:
 def local_position_ned(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any | None:
     """LOCAL_POSITION_NED: x north, y east, z depth (m); velocity over ground (m/s)."""
     mav = mav or load()
+    fields = local_position_ned_fields(snap)
+    return None if fields is None else _encoder(mav).local_position_ned_encode(*fields)
+
+
+def local_position_ned_fields(snap: VehicleSnapshot) -> tuple | None:
+    """LOCAL_POSITION_NED's field values (see local_position_ned); None while not valid."""
     if not snap.nav_valid or not _finite(snap.north_m, snap.east_m, snap.depth_m,
                                          snap.ground_speed_m_s, snap.course_rad):
         return None
     vn, ve = _velocity_ne_m_s(snap)
-    return _encoder(mav).local_position_ned_encode(
-        _time_boot_ms(snap), snap.north_m, snap.east_m, snap.depth_m, vn, ve, 0.0)
+    return (_time_boot_ms(snap), snap.north_m, snap.east_m, snap.depth_m, vn, ve, 0.0)
 
 
 def heading_cdeg(psi_rad: float) -> int:
@@ -265,6 +287,12 @@ def global_position_int(snap: VehicleSnapshot, origin: GeodeticOrigin,
     above MSL (origin altitude minus depth), relative_alt mm above the origin, vx/vy cm/s
     north/east over ground, hdg cdeg. None if the estimate is not valid or out of range."""
     mav = mav or load()
+    fields = global_position_int_fields(snap, origin)
+    return None if fields is None else _encoder(mav).global_position_int_encode(*fields)
+
+
+def global_position_int_fields(snap: VehicleSnapshot, origin: GeodeticOrigin) -> tuple | None:
+    """GLOBAL_POSITION_INT's field values (see global_position_int); None when it has none."""
     if not snap.nav_valid or not _finite(snap.ground_speed_m_s, snap.course_rad, snap.depth_m):
         return None
     try:
@@ -272,12 +300,11 @@ def global_position_int(snap: VehicleSnapshot, origin: GeodeticOrigin,
     except ValueError:  # non-finite or beyond the local frame's range
         return None
     vn, ve = _velocity_ne_m_s(snap)
-    return _encoder(mav).global_position_int_encode(
-        _time_boot_ms(snap),
-        round(lat_deg * DEGE7_PER_DEG), round(lon_deg * DEGE7_PER_DEG),
-        round((origin.alt_m - snap.depth_m) * MM_PER_M), round(-snap.depth_m * MM_PER_M),
-        _clamp(vn * CM_PER_M, INT16_MIN, INT16_MAX), _clamp(ve * CM_PER_M, INT16_MIN, INT16_MAX), 0,
-        heading_cdeg(snap.psi_rad))
+    return (_time_boot_ms(snap),
+            round(lat_deg * DEGE7_PER_DEG), round(lon_deg * DEGE7_PER_DEG),
+            round((origin.alt_m - snap.depth_m) * MM_PER_M), round(-snap.depth_m * MM_PER_M),
+            _clamp(vn * CM_PER_M, INT16_MIN, INT16_MAX), _clamp(ve * CM_PER_M, INT16_MIN, INT16_MAX), 0,
+            heading_cdeg(snap.psi_rad))
 
 
 def mission_current(snap: VehicleSnapshot, mav: ModuleType | None = None) -> Any:
@@ -342,11 +369,15 @@ def medusa_optical_status(snap: VehicleSnapshot, mav: ModuleType | None = None) 
     """MEDUSA_OPTICAL_STATUS: the optical head (pan angle, power, alignment state), its
     partner and the bulk link (up, bytes moved; counts saturate at the uint32 limit)."""
     mav = mav or load()
-    return _encoder(mav).medusa_optical_status_encode(
-        _time_boot_ms(snap), float(snap.pan_angle_rad), float(snap.optical_rx_power_dbm),
-        _clamp(snap.bulk_bytes_rx, 0, UINT32_MODULUS - 1), _clamp(snap.bulk_bytes_tx, 0, UINT32_MODULUS - 1),
-        _clamp(snap.optical_partner, 0, _BYTE_MAX), _clamp(snap.align_state, 0, _BYTE_MAX),
-        int(bool(snap.optical_link_up)))
+    return _encoder(mav).medusa_optical_status_encode(*medusa_optical_status_fields(snap))
+
+
+def medusa_optical_status_fields(snap: VehicleSnapshot) -> tuple:
+    """MEDUSA_OPTICAL_STATUS's field values (see medusa_optical_status)."""
+    return (_time_boot_ms(snap), float(snap.pan_angle_rad), float(snap.optical_rx_power_dbm),
+            _clamp(snap.bulk_bytes_rx, 0, UINT32_MODULUS - 1), _clamp(snap.bulk_bytes_tx, 0, UINT32_MODULUS - 1),
+            _clamp(snap.optical_partner, 0, _BYTE_MAX), _clamp(snap.align_state, 0, _BYTE_MAX),
+            int(bool(snap.optical_link_up)))
 
 
 def next_statustext_id(previous: int) -> int:
