@@ -171,12 +171,20 @@ class GroundLink:
         if self.mission.generation != self._mission_generation:
             self._mission_generation = self.mission.generation
             self._apply_mission(self.mission.items)
-        self.report()
+        # Not report(): its refresh of the mission server's mission_state would be a dead store
+        # here. Every reader of that state before report() runs after the tasks refreshes it
+        # first (MISSION_CURRENT streamed or requested: _mission_current; reached() sets its
+        # own), and skipping it saves building a vehicle status that the tick's first vehicle
+        # task makes stale (a twentieth of an autopilot's CPU).
+        self._report_events()
 
     def report(self) -> None:
         """Mission progress and vehicle events since the last call, then requested messages."""
-        self._snapshot = None  # after the tick's tasks: requested messages see their result
         self.mission.mission_state = self._mission_state(self.vehicle.status())
+        self._report_events()
+
+    def _report_events(self) -> None:
+        self._snapshot = None  # after the tick's tasks: requested messages see their result
         events = self.vehicle.drain_outbox()
         # Progress first, then texts: a ground station shows the item reached before the words.
         for event in events:
