@@ -159,6 +159,26 @@ def test_boot_mission_is_served_and_keeps_running(rig):
     assert current and current[-1].mission_state == mav.MISSION_STATE_ACTIVE
 
 
+def test_service_builds_no_vehicle_status_yet_mission_current_has_the_state_after_the_tasks(rig, monkeypatch):
+    """service() leaves the mission state to report() (after the tasks): a status built before
+    the tasks would be stale at once. MISSION_CURRENT, streamed or requested, still reads it
+    fresh (here: the MISSION_SET_CURRENT answer in the tick after the start)."""
+    upload(rig)
+    rig.vehicle.arm()
+    rig.vehicle.start_mission()
+    rig.run_until(0.5)
+    builds = []
+    status = rig.vehicle.status
+    monkeypatch.setattr(rig.vehicle, "status", lambda: builds.append(1) or status())
+    rig.ground.service(rig.t_us)
+    assert builds == []
+    rig.endpoint.deliver(mav.MAVLink_mission_set_current_message(VEHICLE_ID, 1, 2))
+    rig.endpoint.take()
+    rig.step()
+    (current,) = [m for m in rig.endpoint.take("MISSION_CURRENT") if m.seq == 2][:1]
+    assert current.mission_state == mav.MISSION_STATE_ACTIVE
+
+
 class EchoService:
     """A further protocol server (a file server, say): answers FILE_TRANSFER_PROTOCOL."""
 
