@@ -51,6 +51,7 @@ when the check fails.
 from __future__ import annotations
 
 import ipaddress
+import select
 import socket
 import struct
 from collections.abc import Callable
@@ -192,6 +193,11 @@ class MavlinkEndpoint:
         try:
             self._sock.setblocking(False)
             self._sock.bind(bind_address)
+            # Most ticks nothing has arrived: a poll says so for less than the recvfrom that
+            # would raise BlockingIOError. It also reports a pending socket error (POLLERR),
+            # so an ECONNREFUSED is still read and counted by recvfrom as before.
+            self._readable = select.poll()
+            self._readable.register(self._sock, select.POLLIN)
             if tlog_path is not None:
                 tlog_path = Path(tlog_path)
                 tlog_path.parent.mkdir(parents=True, exist_ok=True)
@@ -232,6 +238,9 @@ class MavlinkEndpoint:
             return []
         self._advance_signing_clock(now_us)
         out: list[MAVLink_message] = []
+        if not self._readable.poll(0):
+            self._maybe_flush_tlog(now_us)
+            return out
         for _ in range(MAX_DATAGRAMS_PER_RECEIVE):
             try:
                 data, address = self._sock.recvfrom(MAX_DATAGRAM_BYTES)
