@@ -1,17 +1,20 @@
 """The lean MAVLink 2 encoder gives exactly pymavlink's bytes (autopilot.mavlink.frame_encoder).
 
 Every message type of the dialect it supports, over many random field values (zeros included,
-so that the trailing-zero truncation is exercised), with pymavlink's CRC and the table CRC.
+so that the trailing-zero truncation is exercised), with pymavlink's CRC and the table CRC; and
+the endpoint's send_fields puts the same bytes on the wire and in the tlog as send, signed or not.
 """
 
 from __future__ import annotations
 
 import random
 import re
+import socket
 import struct
 
 import pytest
 
+from autopilot.mavlink.endpoint import MavlinkEndpoint
 from autopilot.mavlink.frame_encoder import (
     CRC_INITIAL,
     FrameEncoder,
@@ -124,3 +127,47 @@ def test_numeric_arrays_are_refused():
 def test_table_crc_is_mcrf4xx():
     # The standard check value of CRC-16/MCRF4XX.
     assert crc_mcrf4xx_table(b"123456789", CRC_INITIAL) == 0x6F91
+
+
+# ------------------------------------------------------------ MavlinkEndpoint.send_fields
+SIGNING_KEY = bytes(range(32))
+LINK_ID = 3
+RECV_TIMEOUT_S = 2.0
+MAX_DATAGRAM_BYTES = 65_535
+
+
+@pytest.fixture
+def listener():
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(RECV_TIMEOUT_S)
+    yield sock
+    sock.close()
+
+
+@pytest.mark.parametrize("key", [None, SIGNING_KEY], ids=["unsigned", "signed"])
+def test_send_fields_puts_the_same_bytes_on_the_wire_and_in_the_tlog_as_send(listener, tmp_path, key):
+    def endpoint(name: str) -> MavlinkEndpoint:
+        return MavlinkEndpoint(SYSTEM_ID, bind_address=("127.0.0.1", 0), gcs_address=listener.getsockname(),
+                               signing_key=key, link_id=LINK_ID, tlog_path=tmp_path / f"{name}.tlog")
+
+    by_message, by_fields = endpoint("message"), endpoint("fields")
+    sent = [(mav.MAVLink_heartbeat_message, (mav.MAV_TYPE_SUBMARINE, 0, 1, 2, 3)),  # mavlink_version defaulted
+            (mav.MAVLink_attitude_message, (1234, 0.0, 0.0, 1.5, 0.0, 0.0, -0.25)),
+            (mav.MAVLink_mission_current_message, (0, 0, 0, 0)),
+            (mav.MAVLink_statustext_message, (mav.MAV_SEVERITY_INFO, b"hello", 0, 0))]
+    try:
+        for i, (cls, values) in enumerate(sent * 3):
+            encoder = FrameEncoder(cls)
+            by_message.send(encoder.message(values), i * 1000)
+            expected = listener.recv(MAX_DATAGRAM_BYTES)
+            by_fields.send_fields(encoder, values, i * 1000)
+            assert listener.recv(MAX_DATAGRAM_BYTES) == expected
+        bad = FrameEncoder(mav.MAVLink_heartbeat_message)
+        by_fields.send_fields(bad, (mav.MAV_TYPE_SUBMARINE, 0, 0, -1, 0), 0)  # custom_mode is uint32
+        assert by_fields.counters.tx_encode_errors == 1
+        assert by_fields.counters.tx_frames == by_message.counters.tx_frames == len(sent) * 3
+    finally:
+        by_message.close()
+        by_fields.close()
+    assert (tmp_path / "fields.tlog").read_bytes() == (tmp_path / "message.tlog").read_bytes()

@@ -607,29 +607,3 @@ def test_mavlogdump_reads_the_tlog(make_ep, tmp_path, gcs):
     for name in ("HEARTBEAT", "COMMAND_LONG", "MEDUSA_COORD_STATE", "ATTITUDE"):
         assert name in out.stdout
     assert "2025-01-01" in out.stdout
-
-
-# ------------------------------------------------------------ send_fields
-@pytest.mark.parametrize("key", [None, KEY], ids=["unsigned", "signed"])
-def test_send_fields_puts_the_same_bytes_on_the_wire_and_in_the_tlog_as_send(make_ep, listener, tmp_path, key):
-    from autopilot.mavlink.frame_encoder import FrameEncoder
-
-    by_message = make_ep(signing_key=key, link_id=3, tlog_path=tmp_path / "message.tlog")
-    by_fields = make_ep(signing_key=key, link_id=3, tlog_path=tmp_path / "fields.tlog")
-    sent = [(mav.MAVLink_heartbeat_message, (mav.MAV_TYPE_SUBMARINE, 0, 1, 2, 3)),  # mavlink_version defaulted
-            (mav.MAVLink_attitude_message, (1234, 0.0, 0.0, 1.5, 0.0, 0.0, -0.25)),
-            (mav.MAVLink_mission_current_message, (0, 0, 0, 0)),
-            (mav.MAVLink_statustext_message, (mav.MAV_SEVERITY_INFO, b"hello", 0, 0))]
-    for i, (cls, values) in enumerate(sent * 3):
-        encoder = FrameEncoder(cls)
-        by_message.send(encoder.message(values), i * 1000)
-        expected = listener.recv_raw()
-        by_fields.send_fields(encoder, values, i * 1000)
-        assert listener.recv_raw() == expected
-    bad = FrameEncoder(mav.MAVLink_heartbeat_message)
-    by_fields.send_fields(bad, (mav.MAV_TYPE_SUBMARINE, 0, 0, -1, 0), 0)  # custom_mode is uint32
-    assert by_fields.counters.tx_encode_errors == 1
-    assert by_fields.counters.tx_frames == by_message.counters.tx_frames == len(sent) * 3
-    by_message.close()
-    by_fields.close()
-    assert (tmp_path / "fields.tlog").read_bytes() == (tmp_path / "message.tlog").read_bytes()
