@@ -8,7 +8,11 @@ Runs three fleets of the same scenario and seed, side by side (each its own proc
   bulk transfers), into RUN;
 - ``RUN/twins/rough``: the same with ``--align rough`` (Fig. 9's run without refinement);
 - ``RUN/twins/periodic``: the same with ``--comms periodic:2``, acoustic broadcasts at 2 Hz
-  (the baseline of Fig. 7b and of the claim that the trigger saves transmissions);
+  (the baseline of Fig. 7b and of the claim that the trigger saves transmissions), without
+  the optical head: nothing of the optical half acts on the motion or on the acoustic
+  network, so the twin's trajectories, gammas and acoustic log are byte for byte those it
+  has with the head (tests/integration/test_demo.py checks it), at a third less CPU; the
+  report's table shows its optical cells empty;
 
 then writes ``RUN/report.html`` with ``gcs_tools.report`` and prints the main run's summary
 table, one line per twin, and, last, the path of RUN (as ``python -m sitl.fleet`` does).
@@ -44,6 +48,8 @@ PORT_BASE_STEP = 300
 #: Linux's ephemeral ports (32768-60999).
 DEFAULT_CAN_PORT_BASE = 61000
 DEFAULT_MAVLINK_PORT_BASE = 62000
+#: The scenario key (``--set``) that takes the optical head off the periodic twin (see above).
+OPTICAL_ENABLED_KEY = "optical.enabled"
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
@@ -59,7 +65,8 @@ class FleetRun:
 RUNS = (
     FleetRun("main", (), "the scenario as written"),
     FleetRun("rough", ("--align", "rough"), "rough alignment only (eqs. 16-20)"),
-    FleetRun("periodic", ("--comms", "periodic:2"), "acoustic broadcasts at 2 Hz"),
+    FleetRun("periodic", ("--comms", "periodic:2", "--set", f"{OPTICAL_ENABLED_KEY}=false"),
+             "acoustic broadcasts at 2 Hz, no optical head"),
 )
 
 
