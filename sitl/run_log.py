@@ -31,6 +31,10 @@ from sitl.dynamics import medusa
 from sitl.path_geometry import ReferencePath
 from sitl.separation import CONTACT_CSV_COLUMNS, ContactEvent
 
+# The direction mark that ends a candump log line (as python-can's CanutilsLogWriter writes it).
+_CANDUMP_RX_EOL = " R\n"
+_CANDUMP_TX_EOL = " T\n"
+
 CSV_COLUMNS = (
     "t_s", "north_m", "east_m", "psi_rad", "u_m_s", "v_m_s", "r_rad_s",
     "current_north_m_s", "current_east_m_s",
@@ -124,8 +128,22 @@ class RunLog:
         self._contacts_csv.writerow(event.csv_row())
 
     def can_frame(self, i: int, msg: can.Message) -> None:
-        msg.channel = self._can_labels[i]
-        self._can_writers[i].on_message_received(msg)
+        label = self._can_labels[i]
+        msg.channel = label
+        writer = self._can_writers[i]
+        timestamp = msg.timestamp
+        if (type(label) is str and msg.is_extended_id
+                and not (msg.is_error_frame or msg.is_remote_frame or msg.is_fd)
+                and writer.last_timestamp is not None and timestamp is not None
+                and timestamp >= writer.last_timestamp):
+            # Every SITL frame after the first: the line CanutilsLogWriter writes, without
+            # its per-frame branches (tests/test_run_log_can.py checks the two agree). The
+            # writer's own path keeps the first frame and every other kind of frame.
+            channel = f"can{label}" if label.isdigit() else label
+            eol = _CANDUMP_RX_EOL if msg.is_rx else _CANDUMP_TX_EOL
+            writer.file.write(f"({timestamp:f}) {channel} {msg.arbitration_id:08X}#{msg.data.hex().upper()}{eol}")
+        else:
+            writer.on_message_received(msg)
         self.can_frames[i] += 1
 
     def sample(self, snap: TruthSnapshot, autopilots: dict) -> None:
