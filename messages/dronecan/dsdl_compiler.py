@@ -26,6 +26,8 @@ from typing import Any, ClassVar
 import dronecan
 from dronecan.dsdl.parser import ArrayType, CompoundType, PrimitiveType, VoidType
 
+from .flat_layout import FlatFields, FlatLayout
+
 __all__ = [
     "BYTE_BITS",
     "DsdlPayload",
@@ -164,6 +166,10 @@ class PrimitiveSpec:
         return 0
 
     def pack(self, value: Any, w: BitWriter, tao: bool) -> None:
+        w.put(self.to_bits(value), self.bitlen)
+
+    def to_bits(self, value: Any) -> int:
+        """The field's ``bitlen`` bits for ``value`` (saturated or truncated as DSDL says)."""
         kind = self.kind
         if kind == PrimitiveType.KIND_FLOAT:
             x = float(value)
@@ -191,10 +197,13 @@ class PrimitiveSpec:
                 elif u < self.low:
                     u = self.low
             u &= self.mask
-        w.put(u, self.bitlen)
+        return u
 
     def unpack(self, r: BitReader, tao: bool) -> Any:
-        u = r.get(self.bitlen)
+        return self.from_bits(r.get(self.bitlen))
+
+    def from_bits(self, u: int) -> Any:
+        """The field's value from its ``bitlen`` bits."""
         kind = self.kind
         if kind == PrimitiveType.KIND_UNSIGNED_INT:
             return u
@@ -318,7 +327,7 @@ class DsdlPayload:
 class CompoundSpec:
     """A compiled message or nested type: its fields in order and its payload class ``cls``."""
 
-    __slots__ = ("fields", "last", "cls", "min_bits")
+    __slots__ = ("fields", "last", "cls", "min_bits", "flat")
 
     def __init__(self, dtype: CompoundType, fields: list[tuple[str | None, Any]]) -> None:
         self.fields = tuple(fields)
@@ -338,6 +347,8 @@ class CompoundSpec:
             if const.name not in names and not const.name.startswith("_"):
                 namespace[const.name] = const.value
         self.cls = type(dtype.full_name.rsplit(".", 1)[-1], (DsdlPayload,), namespace)
+        #: the one-pass codec of a fixed layout, None for any other (see flat_layout)
+        self.flat = _flat_layout(fields, self.cls)
 
     def default(self) -> DsdlPayload:
         return self.cls()
@@ -360,6 +371,25 @@ class CompoundSpec:
 
     def encode(self, payload: DsdlPayload) -> bytes:
         """The payload's bytes as a whole transfer carries them (tail array optimised)."""
+        if self.flat is not None:
+            try:
+                body = self.flat.encode(payload)
+            except (TypeError, ValueError, OverflowError):
+                body = None  # the general encoder says what is wrong
+            if body is not None:
+                return body
+        return self.encode_general(payload)
+
+    def decode(self, body: bytes | bytearray) -> DsdlPayload:
+        """The payload a whole transfer's bytes hold; ValueError if they are too short or long."""
+        if self.flat is not None:
+            payload = self.flat.decode(body)
+            if payload is not None:
+                return payload
+        return self.decode_general(body)
+
+    def encode_general(self, payload: DsdlPayload) -> bytes:
+        """``encode`` without the flat fast path (the reference it is tested against)."""
         w = BitWriter()
         try:
             self.pack(payload, w, True)
@@ -367,14 +397,52 @@ class CompoundSpec:
             raise ValueError(f"cannot encode {self.cls.dsdl_type.full_name}: {exc}") from exc
         return w.to_bytes()
 
-    def decode(self, body: bytes | bytearray) -> DsdlPayload:
-        """The payload a whole transfer's bytes hold; ValueError if they are too short or long."""
+    def decode_general(self, body: bytes | bytearray) -> DsdlPayload:
+        """``decode`` without the flat fast path (the reference it is tested against)."""
         reader = BitReader(body)
         payload = self.unpack(reader, True)
         # Whole bytes left over mean the data was longer than the type; padding is < 1 byte.
         if reader.remaining() >= BYTE_BITS:
             raise ValueError(f"{reader.remaining()} bits left over after {self.cls.dsdl_type.full_name}")
         return payload
+
+
+def _flat_fields(fields: list[tuple[str | None, Any]], cls: type | None) -> FlatFields | None:
+    out = []
+    for name, spec in fields:
+        if isinstance(spec, VoidSpec):
+            out.append((None, spec.bitlen, None, None))
+        elif isinstance(spec, PrimitiveSpec):
+            unsigned = spec.kind == PrimitiveType.KIND_UNSIGNED_INT
+            out.append((name, spec.bitlen, spec.to_bits, None if unsigned else spec.from_bits))
+        else:
+            return None
+    return FlatFields(out, cls)
+
+
+def _flat_layout(fields: list[tuple[str | None, Any]], cls: type) -> FlatLayout | None:
+    """The one-pass codec of fixed fields of primitives, optionally ending in a tail-optimised
+    array of primitives or of such fixed compounds; None for any other layout."""
+    tail_name = None
+    tail = None
+    tail_max = 0
+    if fields and isinstance(fields[-1][1], ArraySpec):
+        tail_name, array = fields[-1]
+        item = array.item
+        if not (array.dynamic and array.tao_capable):
+            return None
+        if isinstance(item, CompoundSpec):
+            if item.flat is None or item.flat.tail is not None:
+                return None
+            tail = item.flat.head
+        else:
+            tail = _flat_fields([(None, item)], None)  # a bare primitive: the item is its value
+        if tail is None:
+            return None
+        tail_max = array.max_size
+        fields = fields[:-1]
+    head = _flat_fields(fields, cls)
+    return None if head is None else FlatLayout(cls, head, tail_name, tail, tail_max)
 
 
 # ---- the compiler -----------------------------------------------------------------------------
