@@ -254,10 +254,11 @@ def test_the_encoder_takes_only_compiled_payloads() -> None:
 def test_crc_matches_dronecan() -> None:
     rng = random.Random(FUZZ_SEED)
     assert dc.crc16_ccitt(b"123456789", 0xFFFF) == 0x29B1
-    for _ in range(200):
+    for _ in range(2000):
         data = rng.randbytes(rng.randint(0, 40))
         seed = rng.getrandbits(16)
         assert dc.crc16_ccitt(data, seed) == crc16_from_bytes(data, initial=seed)
+        assert dc.crc16_ccitt(bytearray(data), seed) == crc16_from_bytes(data, initial=seed)
 
 
 def test_float16_rounding_matches_libuavcan() -> None:

@@ -14,8 +14,7 @@ dronecan knows; the stack itself sends only compiled types.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import can
 import dronecan
@@ -105,9 +104,11 @@ def encode_broadcast(
 # ---- decoding -----------------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class DecodedTransfer:
-    """One complete broadcast transfer. ``timestamp_s`` is that of its first frame."""
+class DecodedTransfer(NamedTuple):
+    """One complete broadcast transfer. ``timestamp_s`` is that of its first frame.
+
+    Immutable as a frozen dataclass is, and a fifth of its cost to make (one per transfer).
+    """
 
     timestamp_s: float
     source_node_id: int

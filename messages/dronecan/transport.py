@@ -20,6 +20,7 @@ checks toggle, transfer id, frame sizes and CRC, and counts everything it throws
 
 from __future__ import annotations
 
+import binascii
 import math
 from collections import Counter
 from collections.abc import Callable
@@ -82,35 +83,16 @@ CRC_BYTES = 2
 _BYTE_BITS = 8
 _BYTE_MASK = 0xFF
 
-# ---- CRC-16-CCITT (poly 0x1021, no reflection), table driven ---------------------------
-
-_CRC_POLY = 0x1021
-_CRC_TOP_BIT = 0x8000
-_CRC_MASK = 0xFFFF
-_BYTE_VALUES = 256
-
-
-def _make_crc_table() -> tuple[int, ...]:
-    table = []
-    for byte in range(_BYTE_VALUES):
-        crc = byte << _BYTE_BITS
-        for _ in range(_BYTE_BITS):
-            crc = ((crc << 1) ^ _CRC_POLY) if crc & _CRC_TOP_BIT else (crc << 1)
-            crc &= _CRC_MASK
-        table.append(crc)
-    return tuple(table)
-
-
-_CRC_TABLE = _make_crc_table()
+# ---- CRC-16-CCITT (poly 0x1021, no reflection, no final xor) ---------------------------
 
 
 def crc16_ccitt(data: bytes | bytearray, initial: int) -> int:
-    """The DroneCAN transfer CRC (same result as dronecan.dsdl.common.crc16_from_bytes)."""
-    crc = initial
-    table = _CRC_TABLE
-    for byte in data:
-        crc = ((crc << _BYTE_BITS) & _CRC_MASK) ^ table[(crc >> _BYTE_BITS) ^ byte]
-    return crc
+    """The DroneCAN transfer CRC (same result as dronecan.dsdl.common.crc16_from_bytes).
+
+    The standard library's binascii.crc_hqx is this very CRC (the XMODEM/HQX one, seed
+    given), in C: a tenth of the time of a table-driven loop in Python.
+    """
+    return binascii.crc_hqx(data, initial)
 
 
 def next_transfer_id(transfer_id: int) -> int:
