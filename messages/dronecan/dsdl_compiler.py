@@ -411,10 +411,11 @@ def _flat_fields(fields: list[tuple[str | None, Any]], cls: type | None) -> Flat
     out = []
     for name, spec in fields:
         if isinstance(spec, VoidSpec):
-            out.append((None, spec.bitlen, None, None))
+            out.append((None, spec.bitlen, None, None, False))
         elif isinstance(spec, PrimitiveSpec):
-            unsigned = spec.kind == PrimitiveType.KIND_UNSIGNED_INT
-            out.append((name, spec.bitlen, spec.to_bits, None if unsigned else spec.from_bits))
+            is_int = spec.kind in (PrimitiveType.KIND_UNSIGNED_INT, PrimitiveType.KIND_SIGNED_INT)
+            out.append((name, spec.bitlen, spec.to_bits, None if is_int else spec.from_bits,
+                        spec.kind == PrimitiveType.KIND_SIGNED_INT))
         else:
             return None
     return FlatFields(out, cls)

@@ -25,8 +25,9 @@ __all__ = ["FlatFields", "FlatLayout"]
 _BYTE_BITS = 8
 _BYTE_MASK = 0xFF
 
-#: (name or None, bit length, value -> bits or None for padding, bits -> value or None for unsigned)
-FieldBits = tuple[str | None, int, Callable[[Any], int] | None, Callable[[int], Any] | None]
+#: (name or None, bit length, value -> bits or None for padding, bits -> value or None for an
+#: int, whether an int is signed)
+FieldBits = tuple[str | None, int, Callable[[Any], int] | None, Callable[[int], Any] | None, bool]
 
 
 def _read_chunks(start_bit: int, bitlen: int) -> tuple[tuple[int, int, int], ...]:
@@ -51,12 +52,14 @@ class FlatFields:
 
     def __init__(self, fields: list[FieldBits], cls: type | None) -> None:
         self.cls = cls
-        self.write = tuple((name, bitlen, to_bits) for name, bitlen, to_bits, _ in fields)
+        self.write = tuple((name, bitlen, to_bits) for name, bitlen, to_bits, _, _ in fields)
         read = []
         pos = 0
-        for name, bitlen, to_bits, from_bits in fields:
+        for name, bitlen, to_bits, from_bits, signed in fields:
             if to_bits is not None:  # padding is skipped on reading
-                read.append((name, from_bits, _read_chunks(pos, bitlen)))
+                # A signed int is converted here (two's complement), not by a call per field.
+                sign_bit, modulus = (1 << (bitlen - 1), 1 << bitlen) if signed else (0, 0)
+                read.append((name, _read_chunks(pos, bitlen), sign_bit, modulus, from_bits))
             pos += bitlen
         self.read = tuple(read)
         self.bits = pos
@@ -82,11 +85,13 @@ class FlatFields:
         """The item whose first bit lies ``base`` bits above bit 0 of ``big``."""
         cls = self.cls
         obj = None if cls is None else cls.__new__(cls)
-        for name, from_bits, chunks in self.read:
+        for name, chunks, sign_bit, modulus, from_bits in self.read:
             u = 0
             for end, mask, shift in chunks:
                 u |= ((big >> (base - end)) & mask) << shift
-            if from_bits is not None:
+            if u & sign_bit:
+                u -= modulus
+            elif from_bits is not None:
                 u = from_bits(u)
             if cls is None:
                 return u
