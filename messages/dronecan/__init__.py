@@ -8,7 +8,8 @@ The package has one module per concern, and this namespace gathers their public 
 
 - ``dsdl_compiler``: serialisers compiled from dronecan's parsed DSDL (payload <-> bytes),
   byte for byte as dronecan's own codec and several times faster
-  (``python -m tests.benchmarks.bench_dronecan_codec`` measures it);
+  (``python -m tests.benchmarks.bench_dronecan_codec`` measures it), with ``flat_layout``
+  its one-pass path for fixed layouts (the stack's own types);
 - ``transport``: CAN ids, framing, multi-frame reassembly and the transfer CRC (bytes <->
   frames), with every rejected frame counted by reason;
 - ``broadcast``: the two joined (``encode_broadcast``, ``TransferDecoder``, ``describe``);

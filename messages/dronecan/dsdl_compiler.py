@@ -13,6 +13,8 @@ is most of a core. So each DSDL type without unions is compiled once into a smal
 serialiser that follows dronecan's rules exactly: field order, little-endian bit chunks, tail
 array optimisation, saturation, libuavcan's float16 rounding. Types with unions are not
 compiled (``compile_compound`` returns None); the decoder reads those with dronecan's codec.
+A compiled type of fixed fields (optionally ending in a tail-optimised array of fixed items)
+also gets a one-pass codec (``flat_layout``), which ``encode`` and ``decode`` try first.
 """
 
 from __future__ import annotations
