@@ -274,3 +274,16 @@ def test_kernel_echo_filter_drops_only_our_own_frames(port: int) -> None:
         raw.close()
         a.shutdown()
         b.shutdown()
+
+
+def test_extended_data_frame_parses_to_the_full_message(port: int) -> None:
+    # The fast path for DroneCAN's frames gives the Message the general path builds.
+    with LoopbackUdpBus(port) as bus:
+        for seq, data in enumerate((b"", b"\x01", b"12345678"), start=1):
+            got = bus._parse(datagram(seq=seq, data=data))
+            want = can.Message(timestamp=3.25, arbitration_id=0x1404060A, is_extended_id=True, is_remote_frame=False,
+                               is_error_frame=False, is_fd=False, bitrate_switch=False, error_state_indicator=False,
+                               dlc=len(data), data=data, channel=bus.channel, is_rx=True)
+            assert got is not None and got.equals(want)
+            assert (got.channel, got.is_rx, type(got.data)) == (want.channel, want.is_rx, type(want.data))
+        assert bus.rx_count == 3 and bus.rx_count_from(0xABCDEF01) == 3

@@ -312,6 +312,19 @@ class LoopbackUdpBus(BusABC):
         if magic != MAGIC or version != VERSION or flags & ~_KNOWN_FLAGS or seq == 0:
             self.rx_rejected += 1
             return None
+        if flags == FLAG_EXTENDED:
+            # A classic data frame with an extended id (every DroneCAN frame): the checks
+            # below reduced to those that apply, and a Message with its default flags.
+            if not (dlc == data_len <= CLASSIC_MAX_DATA_BYTES and arbitration_id < _EXTENDED_ID_LIMIT
+                    and math.isfinite(timestamp)):
+                self.rx_rejected += 1
+                return None
+            own = self._count_seq(sender_id, seq)
+            if own and not self.receive_own_messages:
+                return None
+            self.rx_count += 1
+            return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, is_extended_id=True, dlc=dlc,
+                               data=datagram[HEADER.size:], channel=self.channel, is_rx=not own)
         is_fd = bool(flags & FLAG_FD)
         is_remote = bool(flags & FLAG_REMOTE)
         is_extended = bool(flags & FLAG_EXTENDED)
@@ -331,11 +344,7 @@ class LoopbackUdpBus(BusABC):
             self.rx_rejected += 1
             return None
 
-        highest = self._rx_highest_seq.get(sender_id, 0)
-        if seq > highest:
-            self.rx_gaps += seq - highest - 1
-            self._rx_highest_seq[sender_id] = seq
-        own = sender_id == self.sender_id
+        own = self._count_seq(sender_id, seq)
         if own and not self.receive_own_messages:
             return None
         self.rx_count += 1
@@ -353,6 +362,14 @@ class LoopbackUdpBus(BusABC):
             channel=self.channel,
             is_rx=not own,
         )
+
+    def _count_seq(self, sender_id: int, seq: int) -> bool:
+        """Note frame ``seq`` of ``sender_id`` (and any gap before it); whether it is our own."""
+        highest = self._rx_highest_seq.get(sender_id, 0)
+        if seq > highest:
+            self.rx_gaps += seq - highest - 1
+            self._rx_highest_seq[sender_id] = seq
+        return sender_id == self.sender_id
 
     def _recv_datagram(self, timeout: float | None, deadline: float | None) -> bytes | None:
         """One datagram, waiting at most until ``deadline`` (monotonic s); None on timeout."""
