@@ -296,7 +296,7 @@ class World:
         thrust_rows = None
         for i, vb in enumerate(self.vbus):
             for k, esc in enumerate(vb.escs):
-                if t_us < esc.next_event_us():
+                if t_us < esc.due_us:
                     continue  # most physics steps: nothing is due at this ESC
                 if thrust_rows is None:
                     thrust_rows = self.thrust_N.tolist()

@@ -81,3 +81,16 @@ def test_status_and_node_status_rates_and_next_event():
     t = node.next_event_us()
     assert t == seconds * US_PER_S
     assert node.step(t - PHYSICS_DT_US, 0.0) == []
+
+
+def test_the_kept_due_time_is_always_the_next_event():
+    node, bank = make_node()
+    assert node.due_us == node.next_event_us()
+    for t_us in range(0, 3 * US_PER_S, 10_000):
+        if t_us % 50_000 == 0 and t_us < US_PER_S:   # commands for a second, then the timeout
+            node.on_transfer(t_us, raw_command_transfer([4000, 4000], t_us / US_PER_S))
+            assert node.due_us == node.next_event_us()
+        if t_us >= node.due_us:
+            node.step(t_us, 1.0)
+        assert node.due_us == node.next_event_us()
+    assert node.timeouts == 1

@@ -58,6 +58,9 @@ class EscNode:
         self.running = False
         self.commands_applied = 0
         self.timeouts = 0
+        #: next_event_us(), kept up to date by the methods that change it (on_transfer, step):
+        #: the world reads it at every physics step of every ESC
+        self.due_us = self.next_event_us()
         self.stopped_at_us: int | None = None
 
     def on_transfer(self, t_us: int, decoded: codec.DecodedTransfer) -> None:
@@ -73,6 +76,7 @@ class EscNode:
         self.running = True
         self.stopped_at_us = None
         self.commands_applied += 1
+        self.due_us = self.next_event_us()
 
     def next_event_us(self) -> int:
         """Earliest time at which `step` has something to do (a broadcast or the timeout)."""
@@ -97,6 +101,7 @@ class EscNode:
             uptime_s = (t_us - self._start_us) // US_PER_S
             status = codec.node_status(uptime_sec=uptime_s, health=codec.HEALTH_OK, mode=codec.MODE_OPERATIONAL)
             frames += self._broadcast(status, t_us, codec.PRIORITY_NODE_STATUS)
+        self.due_us = self.next_event_us()
         return frames
 
     def _status(self, thrust_N: float):
