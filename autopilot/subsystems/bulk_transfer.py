@@ -221,19 +221,28 @@ class BulkTransfer:
         self._sent_since_run_bytes = 0
         self._bytes_rx = 0
         self._now_s = 0.0
+        # The last status and the link window it was built with. Everything it reads
+        # changes only in on_tick and bulk_task (which drop it on the way out) or is that
+        # parameter (compared at each call), so between them it is rebuilt only once,
+        # however many times the vehicle's status is rebuilt (several times a tick).
+        self._status: BulkStatus | None = None
+        self._status_window_s = math.nan
 
     # ------------------------------------------------------------ Subsystem
     def tasks(self) -> list[Task]:
         return [self._task]
 
     def on_tick(self, tick: ls.Tick) -> None:
-        self._now_s = tick.t_us / US_PER_S
-        self._link.modem_status = tick.optical_status
-        for rx in tick.optical_rx:
-            taken = self._link.receive(rx)
-            if taken is not None:
-                self._take(taken)
-        self._update_log()
+        try:
+            self._now_s = tick.t_us / US_PER_S
+            self._link.modem_status = tick.optical_status
+            for rx in tick.optical_rx:
+                taken = self._link.receive(rx)
+                if taken is not None:
+                    self._take(taken)
+            self._update_log()
+        finally:
+            self._status = None
 
     def on_param_changed(self, name: str) -> None:
         pass  # parameters are read where they are used; OPT_BULK_HZ at boot
@@ -245,6 +254,11 @@ class BulkTransfer:
 
     def status(self) -> BulkStatus:
         window_s = self._params["OPT_LINK_WIN_S"]
+        if self._status is None or window_s != self._status_window_s:
+            self._status, self._status_window_s = self._build_status(window_s), window_s
+        return self._status
+
+    def _build_status(self, window_s: float) -> BulkStatus:
         counters = [c.counters for c in self._clients.values()]
         return BulkStatus(
             partner_id=self._current,
@@ -264,6 +278,12 @@ class BulkTransfer:
     def bulk_task(self, t_s: float, dt_s: float) -> None:
         """Follow the schedule and the link, run the partner's client, stream the server's
         bursts within the byte budget, and keep the link alive."""
+        try:
+            self._run_task(t_s)
+        finally:
+            self._status = None
+
+    def _run_task(self, t_s: float) -> None:
         self._now_s = t_s
         self._follow_partner(t_s)
         budget_bytes = self._budget_bytes()
