@@ -1,4 +1,5 @@
-"""Tests of autopilot.mavlink.ftp_wire: the FTP payload header and the protocol's CRC-32."""
+"""Tests of autopilot.mavlink.ftp_wire: the FTP payload header, the protocol's CRC-32, and the
+direct MAVLink 2 framing of message 110 against pymavlink's."""
 
 import struct
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 
 from autopilot.mavlink.ftp_wire import (
+    BAD_CRC,
     HEADER_BYTES,
     MAX_DATA_BYTES,
     OP_ACK,
@@ -13,11 +15,13 @@ from autopilot.mavlink.ftp_wire import (
     OP_READ_FILE,
     PAYLOAD_BYTES,
     FtpFrame,
+    decode_ftp_wire,
     file_crc32,
     frame_of,
     ftp_message,
     mavftp_crc32,
     nak_data,
+    pack_ftp_wire,
     seq_after,
     seq_distance,
 )
@@ -93,3 +97,82 @@ def test_crc32_continues_across_blocks_and_over_a_file(tmp_path):
     path.write_bytes(data)
     assert file_crc32(path) == mavftp_crc32(data)
     assert file_crc32(path, limit_bytes=split) == mavftp_crc32(data[:split])
+
+
+#: Random FTP messages compared with pymavlink's framing.
+WIRE_CASES = 3000
+
+
+def _random_ftp_message(rng: np.random.Generator):
+    """An FTP message of ftp_message's kind, with data of any length (trailing zeros too)."""
+    n = int(rng.integers(0, MAX_DATA_BYTES + 1))
+    data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+    if rng.random() < 0.2:
+        data = data[: n // 2] + bytes(n - n // 2)  # zeros at the end, trimmed on the wire
+    frame = FtpFrame(int(rng.integers(0, 1 << 16)), int(rng.integers(0, 256)), int(rng.integers(0, 256)),
+                     int(rng.integers(0, 256)), int(rng.integers(0, 256)), bool(rng.integers(0, 2)),
+                     int(rng.integers(0, 1 << 32)), data)
+    msg = ftp_message(frame, int(rng.integers(0, 256)), int(rng.integers(0, 256)))
+    if rng.random() < 0.05:
+        msg = ftp_message(FtpFrame(0, 0, 0), 0, 0)  # all zeros: one byte of payload is kept
+    return msg
+
+
+def _packer(rng: np.random.Generator):
+    packer = mav.MAVLink(None, srcSystem=int(rng.integers(1, 256)), srcComponent=int(rng.integers(0, 256)))
+    packer.seq = int(rng.integers(0, 256))
+    return packer
+
+
+def _attributes(msg) -> dict:
+    return {k: (bytes(v) if isinstance(v, bytearray) else v) for k, v in vars(msg).items() if k != "_header"} \
+        | {"header": vars(msg.get_header())}
+
+
+def test_pack_ftp_wire_gives_pymavlinks_bytes():
+    rng = np.random.default_rng(SEED)
+    for _ in range(WIRE_CASES):
+        msg, packer = _random_ftp_message(rng), _packer(rng)
+        assert pack_ftp_wire(msg, packer) == bytes(msg.pack(packer))
+
+
+def test_pack_ftp_wire_leaves_other_messages_and_signing_to_pymavlink():
+    packer = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    assert pack_ftp_wire(mav.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3), packer) is None
+    listed = mav.MAVLink_file_transfer_protocol_message(0, 1, 1, list(FtpFrame(0, 0, 0).encode()))
+    assert pack_ftp_wire(listed, packer) is None  # a decoded message's payload is a list
+    packer.signing.sign_outgoing = True
+    assert pack_ftp_wire(ftp_message(FtpFrame(0, 0, 0), 1, 1), packer) is None
+
+
+def test_decode_ftp_wire_builds_the_message_pymavlink_decodes():
+    rng = np.random.default_rng(SEED + 1)
+    for _ in range(WIRE_CASES):
+        wire = bytes(_random_ftp_message(rng).pack(_packer(rng)))
+        ours = decode_ftp_wire(wire)
+        theirs = mav.MAVLink(None).parse_buffer(wire)[0]
+        assert type(ours) is type(theirs) and _attributes(ours) == _attributes(theirs)
+
+
+def test_decode_ftp_wire_leaves_what_it_does_not_cover_to_pymavlink():
+    packer = mav.MAVLink(None, srcSystem=3, srcComponent=1)
+    wire = bytes(ftp_message(FtpFrame(1, 2, OP_READ_FILE, 4, data=b"abcd"), 2, 1).pack(packer))
+    assert decode_ftp_wire(wire[:-1]) is None and decode_ftp_wire(wire + b"\0") is None
+    assert decode_ftp_wire(wire[:-1] + bytes([wire[-1] ^ 1])) is BAD_CRC
+    assert decode_ftp_wire(bytes(mav.MAVLink_heartbeat_message(0, 0, 0, 0, 0, 3).pack(packer))) is None
+    signed = bytearray(wire)
+    signed[2] = mav.MAVLINK_IFLAG_SIGNED
+    assert decode_ftp_wire(bytes(signed)) is None
+    assert decode_ftp_wire(b"") is None and decode_ftp_wire(b"\xfe" + wire[1:]) is None
+
+
+def test_decode_ftp_wire_cuts_an_overlong_payload_as_pymavlink_does():
+    """A length byte of 255 (one byte beyond the message): pymavlink drops the extra byte."""
+    wire = bytes(ftp_message(FtpFrame(1, 2, OP_ACK, MAX_DATA_BYTES, data=b"\x07" * MAX_DATA_BYTES), 2, 1)
+                 .pack(mav.MAVLink(None, srcSystem=3, srcComponent=1)))
+    body = wire[mav.HEADER_LEN_V2:-2] + b"\x09"
+    head = bytes([wire[0], len(body)]) + wire[2:mav.HEADER_LEN_V2]
+    crc = mav.x25crc(head[1:] + body + bytes((mav.MAVLink_file_transfer_protocol_message.crc_extra,))).crc
+    longer = head + body + struct.pack("<H", crc)
+    theirs = mav.MAVLink(None).parse_buffer(longer)[0]
+    assert _attributes(decode_ftp_wire(longer)) == _attributes(theirs)

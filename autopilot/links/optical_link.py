@@ -22,6 +22,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Any
 
+from autopilot.mavlink.ftp_wire import BAD_CRC, decode_ftp_wire, pack_ftp_wire
 from messages import lockstep as ls
 from messages.dialect import load
 
@@ -60,7 +61,10 @@ class OpticalLink:
     # ------------------------------------------------------------------ send
     def send(self, msg: Any) -> int:
         """Queue one message for the modem; returns the frame's length in bytes."""
-        frame = bytes(msg.pack(self._packer))
+        # FTP frames, nearly all the traffic, are framed directly (the same bytes).
+        frame = pack_ftp_wire(msg, self._packer)
+        if frame is None:
+            frame = bytes(msg.pack(self._packer))
         self._outbox.append(frame)
         self.tx_frames += 1
         self.tx_bytes += len(frame)
@@ -87,6 +91,19 @@ class OpticalLink:
     def _parse(self, data: bytes) -> tuple[str | None, Any]:
         if not data or data[0] != mav.PROTOCOL_MARKER_V2:
             return "not_mavlink2", None
+        # One whole FTP frame, nearly all the traffic, is decoded directly (the same message).
+        msg = decode_ftp_wire(data)
+        if msg is BAD_CRC:
+            return "bad_crc", None
+        if msg is None:
+            reason, msg = self._parse_any(data)
+            if reason is not None:
+                return reason, None
+        return self._check(msg)
+
+    @staticmethod
+    def _parse_any(data: bytes) -> tuple[str | None, Any]:
+        """The one message of ``data`` by pymavlink's parser, or why there is none."""
         parser = mav.MAVLink(None)
         parser.robust_parsing = True
         try:
@@ -102,6 +119,10 @@ class OpticalLink:
             return "foreign_dialect", None  # an id this dialect does not define (CRC unverifiable)
         if isinstance(msg, mav.MAVLink_bad_data):
             return "bad_crc", None
+        return None, msg
+
+    def _check(self, msg: Any) -> tuple[str | None, Any]:
+        """Whether the optical link takes a valid message of the dialect."""
         msg_id = msg.get_msgId()
         if msg_id not in CARRIED_MESSAGES:
             return "other_message", None

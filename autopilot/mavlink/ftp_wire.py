@@ -1,8 +1,10 @@
 """MAVLink FTP wire format (https://mavlink.io/en/services/ftp.html): the payload of
 FILE_TRANSFER_PROTOCOL (message 110), its opcodes and NAK codes, and the protocol's CRC-32.
 
-Reads:  FILE_TRANSFER_PROTOCOL messages (``frame_of``); files on disk (``file_crc32``).
-Writes: FILE_TRANSFER_PROTOCOL messages (``ftp_message``); nothing is sent from here.
+Reads:  FILE_TRANSFER_PROTOCOL messages (``frame_of``), and their MAVLink 2 frames
+        (``decode_ftp_wire``); files on disk (``file_crc32``).
+Writes: FILE_TRANSFER_PROTOCOL messages (``ftp_message``) and their MAVLink 2 frames
+        (``pack_ftp_wire``); nothing is sent from here.
 Parameters: none; the wire sizes are the constants below, the opcode and error numbers come
         from the generated dialect (MAV_FTP_OPCODE, MAV_FTP_ERR) and are not re-declared.
 
@@ -16,6 +18,14 @@ polynomial 0xEDB88320 with initial value 0 and no final XOR.  zlib's crc32 is th
 register arithmetic with the initial value and the result both inverted, so
 ``mavftp_crc32(data, crc) == ~zlib.crc32(data, ~crc)``; that identity gives the C speed of
 zlib, and tests/test_ftp_wire.py checks it against a bit-by-bit implementation.
+
+The MAVLink 2 framing of message 110 (``pack_ftp_wire``, ``decode_ftp_wire``) is pymavlink's
+own, written out for this one message: its generated ``pack`` indexes the 251-byte payload
+one element at a time and its parser runs a byte-stream state machine, together most of the
+optical link's cost per frame. Both give exactly what pymavlink gives (the same bytes, a
+message equal in every attribute; tests/test_ftp_wire.py compares them over many frames)
+and hand anything they do not cover (signing, a frame that is not one whole unsigned FTP
+frame) back to pymavlink.
 """
 
 from __future__ import annotations
@@ -147,6 +157,76 @@ def ftp_message(frame: FtpFrame, target_system: int, target_component: int) -> A
     """FILE_TRANSFER_PROTOCOL carrying ``frame`` to (target_system, target_component)."""
     return mav.MAVLink_file_transfer_protocol_message(
         TARGET_NETWORK_LOCAL, target_system, target_component, frame.encode())
+
+
+#: MAVLink 2 framing (the dialect's constants; the header layout is pymavlink's).
+_FTP_MSG = mav.MAVLink_file_transfer_protocol_message
+_FTP_MSG_ID = mav.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL
+_FTP_CRC_EXTRA = bytes((_FTP_MSG.crc_extra,))
+#: target_network, target_system, target_component, then the payload.
+_FTP_MSG_BYTES = _FTP_MSG.unpacker.size
+_MAV2_HEADER = struct.Struct("<BBBBBBBHB")
+_MAV2_HEADER_BYTES = mav.HEADER_LEN_V2
+_MAV2_CRC = struct.Struct("<H")
+_MAV2_CRC_BYTES = _MAV2_CRC.size
+_MAV2_FIXED_BYTES = _MAV2_HEADER_BYTES + _MAV2_CRC_BYTES
+_MSG_ID_LOW_MASK = 0xFFFF
+_MSG_ID_HIGH_SHIFT = 16
+#: Bytes from the start of a frame that pymavlink's decode keeps as the message's _payload.
+_PYMAVLINK_PAYLOAD_FROM = 6
+_NUL_BYTE = b"\0"
+#: What ``decode_ftp_wire`` answers for an FTP frame whose checksum is wrong.
+BAD_CRC = "bad_crc"
+
+
+def pack_ftp_wire(msg: Any, packer: Any) -> bytes | None:
+    """The MAVLink 2 frame ``msg.pack(packer)`` gives for a FILE_TRANSFER_PROTOCOL message
+    whose payload is 251 bytes (as ``ftp_message`` makes it), or None for anything else
+    (another message, a payload of another type, signing on): pack that with pymavlink.
+    Unlike pymavlink's pack it leaves the message as it was (nothing reads a sent
+    message's buffers here)."""
+    payload = getattr(msg, "payload", None)
+    if type(msg) is not _FTP_MSG or type(payload) is not bytes or len(payload) != PAYLOAD_BYTES \
+            or packer.signing.sign_outgoing:
+        return None
+    try:
+        targets = bytes((msg.target_network, msg.target_system, msg.target_component))
+    except (TypeError, ValueError):
+        return None  # pymavlink raises its own error for these
+    # MAVLink 2 drops the payload's trailing zeros but keeps at least one byte.
+    body = (targets + payload).rstrip(_NUL_BYTE) or targets[:1]
+    head = _MAV2_HEADER.pack(mav.PROTOCOL_MARKER_V2, len(body), 0, 0, packer.seq, packer.srcSystem,
+                             packer.srcComponent, _FTP_MSG_ID & _MSG_ID_LOW_MASK, _FTP_MSG_ID >> _MSG_ID_HIGH_SHIFT)
+    crc = mav.x25crc(head[1:] + body + _FTP_CRC_EXTRA).crc
+    return head + body + _MAV2_CRC.pack(crc)
+
+
+def decode_ftp_wire(data: bytes) -> Any:
+    """What pymavlink's parser makes of ``data`` if it is exactly one unsigned MAVLink 2
+    FILE_TRANSFER_PROTOCOL frame: the message (as ``MAVLink.decode`` builds it), or BAD_CRC
+    if its checksum is wrong. None if ``data`` is not such a frame (or the dialect was told to
+    ignore checksums): parse it with pymavlink."""
+    n = len(data)
+    if n < _MAV2_FIXED_BYTES or data[0] != mav.PROTOCOL_MARKER_V2 or n != data[1] + _MAV2_FIXED_BYTES \
+            or mav.MAVLINK_IGNORE_CRC:
+        return None
+    _, mlen, incompat, compat, seq, src_system, src_component, id_low, id_high = _MAV2_HEADER.unpack_from(data)
+    msg_id = id_low | id_high << _MSG_ID_HIGH_SHIFT
+    if incompat != 0 or msg_id != _FTP_MSG_ID:
+        return None
+    (crc,) = _MAV2_CRC.unpack_from(data, n - _MAV2_CRC_BYTES)
+    if crc != mav.x25crc(data[1:n - _MAV2_CRC_BYTES] + _FTP_CRC_EXTRA).crc:
+        return BAD_CRC
+    body = data[_MAV2_HEADER_BYTES:n - _MAV2_CRC_BYTES].ljust(_FTP_MSG_BYTES, _NUL_BYTE)
+    msg = _FTP_MSG(body[0], body[1], body[2], list(body[3:_FTP_MSG_BYTES]))
+    # The attributes pymavlink's decode sets besides the fields.
+    msgbuf = bytearray(data)
+    msg._signed = False
+    msg._msgbuf = msgbuf
+    msg._payload = msgbuf[_PYMAVLINK_PAYLOAD_FROM:n - _MAV2_CRC_BYTES]
+    msg._crc = crc
+    msg._header = mav.MAVLink_header(msg_id, incompat, compat, mlen, seq, src_system, src_component)
+    return msg
 
 
 def nak_data(code: int, errno: int | None = None) -> bytes:
