@@ -4,12 +4,14 @@ manager; the byte budget; the keep-alive; the transfer log; garbage on the optic
 
 from __future__ import annotations
 
+import io
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from autopilot.links.optical_link import OpticalLink
+from autopilot.mavlink.ftp_client import TransferRecord
 from autopilot.mavlink.ftp_manifest import add_to_manifest, file_sha256
 from autopilot.mavlink.ftp_wire import (
     ERR_UNKNOWN_COMMAND,
@@ -27,6 +29,7 @@ from autopilot.subsystems.bulk_transfer import (
     BulkStatus,
     BulkTransfer,
     LinkManager,
+    TransferLog,
 )
 from autopilot.vehicle import belief
 from messages import lockstep as ls
@@ -286,3 +289,30 @@ def test_the_belief_carries_the_bulk_counters(bulk_rig):
     counters = dict(files_completed=3, bytes_delivered=300_000, bytes_corrupted=7, bytes_lost=11, resumes=2)
     b = belief(replace(rig.vehicle.status(), bulk=BulkStatus(**counters)))
     assert {k: getattr(b, k) for k in counters} == counters
+
+
+class _Pulls:
+    """What the transfer log reads of an FTP client: its records and the pull under way."""
+
+    def __init__(self) -> None:
+        self.records: dict[str, TransferRecord] = {}
+        self.pulling: tuple[str, int] | None = None
+
+
+def test_the_transfer_log_logs_a_final_record_once_and_a_new_pull_of_the_file_again():
+    out = io.StringIO()
+    log = TransferLog(out)
+    pulls = _Pulls()
+    pulls.records["a"] = TransferRecord("a", 10, 1.0)
+    log.update(1.0, 2, pulls)
+    pulls.records["a"].state = "done"
+    for t_s in (2.0, 3.0):
+        log.update(t_s, 2, pulls)
+    pulls.records["a"] = TransferRecord("a", 10, 4.0)  # pulled again (the file changed)
+    log.update(4.0, 2, pulls)
+    pulls.records["a"].state = "failed"
+    log.update(5.0, 2, pulls)
+    log.update(6.0, 2, pulls)
+    rows = [line.split(",")[:4] for line in out.getvalue().splitlines()[1:]]
+    assert rows == [["1.000", "2", "a", "start"], ["2.000", "2", "a", "complete"],
+                    ["4.000", "2", "a", "start"], ["5.000", "2", "a", "lost"]]

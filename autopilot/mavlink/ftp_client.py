@@ -122,9 +122,15 @@ class FtpClientCounters:
     entries_refused: int = 0  # manifest lines not pulled: a name that is not plain, or malformed
 
 
+#: The states a pull ends in: a record in one of them never changes again.
+FINAL_STATES = frozenset(("done", "failed"))
+
+
 @dataclass
 class TransferRecord:
-    """One file's pull, for logs and tests (times are simulated seconds)."""
+    """One file's pull, for logs and tests (times are simulated seconds). Only the pull
+    being made changes its record; once done or failed (FINAL_STATES) the record is final,
+    and pulling the file again makes a new record (the transfer log relies on it)."""
 
     name: str
     size_bytes: int
@@ -233,8 +239,11 @@ class FtpClient:
         self._link_up = True
         return self.poll(now_s)
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
-        frame = frame_of(msg)
+    def handle(self, msg: Any, now_s: float, *, frame: FtpFrame | None = None) -> list[Any]:
+        """Requests that follow one received message. ``frame``: ``frame_of(msg)``, if the
+        caller has decoded it already."""
+        if frame is None:
+            frame = frame_of(msg)
         out = self._out
         if frame is None or out is None or frame.opcode not in (OP_ACK, OP_NAK):
             return []

@@ -271,9 +271,11 @@ class FtpServer:
         """Whether a burst still has packets to send (poll has work)."""
         return bool(self._bursts)
 
-    def handle(self, msg: Any, now_s: float) -> list[Any]:
-        """Replies to one received message (empty if it is not an FTP request for us)."""
-        frame = frame_of(msg)
+    def handle(self, msg: Any, now_s: float, *, frame: FtpFrame | None = None) -> list[Any]:
+        """Replies to one received message (empty if it is not an FTP request for us).
+        ``frame``: ``frame_of(msg)``, if the caller has decoded it already."""
+        if frame is None:
+            frame = frame_of(msg)
         if frame is None or frame.opcode in (OP_ACK, OP_NAK):
             return []
         if getattr(msg, "target_system", None) != self.system_id \
@@ -458,16 +460,14 @@ class FtpServer:
         """The next packet of ``burst`` and whether it is the last."""
         seq = burst.next_seq
         burst.next_seq = seq_after(seq)
-        request = FtpFrame(seq_after(seq, -1), burst.session_id, OP_BURST_READ_FILE,
-                           offset=burst.next_offset)
         try:
             handle.seek(burst.next_offset)
             data = handle.read(burst.chunk_bytes)
         except OSError as exc:
             refusal = refusal_of(exc)
-            return True, self._nak(request, refusal.code, refusal.errno)
+            return True, self._nak(self._burst_request(burst, seq), refusal.code, refusal.errno)
         if not data:
-            return True, self._nak(request, ERR_EOF)
+            return True, self._nak(self._burst_request(burst, seq), ERR_EOF)
         burst.packets_left -= 1
         last = len(data) < burst.chunk_bytes or burst.packets_left <= 0
         self.stats.bytes_read += len(data)
@@ -475,6 +475,11 @@ class FtpServer:
                          last, burst.next_offset, data)
         burst.next_offset += len(data)
         return last, frame
+
+    @staticmethod
+    def _burst_request(burst: _Burst, seq: int) -> FtpFrame:
+        """The request a NAK ending ``burst`` at packet ``seq`` answers (built only then)."""
+        return FtpFrame(seq_after(seq, -1), burst.session_id, OP_BURST_READ_FILE, offset=burst.next_offset)
 
     def _on_create(self, frame: FtpFrame, requester: Partner, now_s: float) -> list[FtpFrame]:
         path = self.fs.no_symlink(self.fs.writable(_name(frame)))

@@ -53,7 +53,7 @@ from pathlib import Path
 from typing import Any, Protocol, TextIO
 
 from autopilot.links.optical_link import OpticalLink, OpticalRx
-from autopilot.mavlink.ftp_client import FtpClient
+from autopilot.mavlink.ftp_client import FINAL_STATES, FtpClient, TransferRecord
 from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.mavlink.ftp_wire import (
     MAX_DATA_BYTES,
@@ -91,6 +91,9 @@ KEEPALIVE_BASE_MODE = 0      # no mode is claimed over the optical link
 KEEPALIVE_CUSTOM_MODE = 0
 #: Builds messages with the dialect's field defaults (HEARTBEAT.mavlink_version); no link state.
 _ENCODER = mav.MAVLink(None)
+#: The keep-alive itself: always the same fields, so one message (only packed, never changed).
+KEEPALIVE = _ENCODER.heartbeat_encode(KEEPALIVE_TYPE, KEEPALIVE_AUTOPILOT, KEEPALIVE_BASE_MODE,
+                                      KEEPALIVE_CUSTOM_MODE, KEEPALIVE_STATE)
 NO_PARTNER = 0
 TRANSFER_LOG_COLUMNS = ("t_s", "partner", "file", "event", "offset", "bytes")
 
@@ -170,12 +173,19 @@ class TransferLog:
             self._out.writerow(TRANSFER_LOG_COLUMNS)
         # (partner, file) -> (started_s, resumes, attempts, state) last seen
         self._seen: dict[tuple[int, str], tuple[float, int, int, str]] = {}
+        # (partner, file) -> its record once logged done or failed. Such a record never
+        # changes again (a new pull of the file is a new record: TransferRecord), so it is
+        # passed over while it is the client's record of the file: the log is called every
+        # tick, and looking at every file ever pulled grew with the mission.
+        self._final: dict[tuple[int, str], TransferRecord] = {}
 
     def update(self, t_s: float, partner: int, client: FtpClient) -> None:
         """Rows for whatever happened to ``client``'s files since the last call."""
         pulling = client.pulling
         for name, rec in client.records.items():
             key = (partner, name)
+            if self._final.get(key) is rec:
+                continue
             seen = self._seen.get(key)
             now = (rec.started_s, rec.resumes, rec.attempts, rec.state)
             if seen == now:
@@ -193,6 +203,8 @@ class TransferLog:
             elif rec.state != seen[3] and rec.state == "failed":
                 self._row(t_s, partner, name, "lost", 0, rec.size_bytes)
             self._seen[key] = now
+            if rec.state in FINAL_STATES:
+                self._final[key] = rec
 
     def _row(self, t_s: float, partner: int, name: str, event: str, offset: int, size: int) -> None:
         if self._out is not None:
@@ -297,7 +309,7 @@ class BulkTransfer:
         while budget_bytes > 0 and self._server.bursting:
             budget_bytes -= self._send_all(self._server.poll(t_s), t_s)
         if self._current != NO_PARTNER and self._keepalive_due(t_s):
-            self._send_all([self._keepalive()], t_s)
+            self._send_all([KEEPALIVE], t_s)
         self._sent_since_run_bytes = 0
         self._update_log()
 
@@ -349,9 +361,9 @@ class BulkTransfer:
                 self._bytes_rx += len(frame.data)
             client = self._clients.get(rx.sender_id)
             if client is not None:
-                self._send_all(client.handle(rx.msg, self._now_s), self._now_s)
+                self._send_all(client.handle(rx.msg, self._now_s, frame=frame), self._now_s)
         else:
-            self._send_all(self._server.handle(rx.msg, self._now_s), self._now_s)
+            self._send_all(self._server.handle(rx.msg, self._now_s, frame=frame), self._now_s)
 
     def _send_all(self, msgs: list[Any], t_s: float) -> int:
         sent_bytes = sum(self._link.send(m) for m in msgs)
@@ -359,11 +371,6 @@ class BulkTransfer:
             self._last_tx_s = t_s
             self._sent_since_run_bytes += sent_bytes
         return sent_bytes
-
-    @staticmethod
-    def _keepalive() -> Any:
-        return _ENCODER.heartbeat_encode(KEEPALIVE_TYPE, KEEPALIVE_AUTOPILOT, KEEPALIVE_BASE_MODE,
-                                         KEEPALIVE_CUSTOM_MODE, KEEPALIVE_STATE)
 
     def _update_log(self) -> None:
         for partner, client in self._clients.items():
