@@ -316,3 +316,22 @@ def test_the_transfer_log_logs_a_final_record_once_and_a_new_pull_of_the_file_ag
     rows = [line.split(",")[:4] for line in out.getvalue().splitlines()[1:]]
     assert rows == [["1.000", "2", "a", "start"], ["2.000", "2", "a", "complete"],
                     ["4.000", "2", "a", "start"], ["5.000", "2", "a", "lost"]]
+
+
+def test_the_status_is_kept_while_nothing_in_it_changes_and_follows_the_links_in_time(tmp_path):
+    params = ParamStore(None, {"SYSID_THISMAV": 1})
+    bulk = BulkTransfer(params, OpticalLink(1), tmp_path / "fs", partner=lambda: 2)
+    heartbeat = OpticalLink(2)
+    heartbeat.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_SUBMARINE, mav.MAV_AUTOPILOT_GENERIC, 0, 0,
+                                                 mav.MAV_STATE_ACTIVE, 3))
+    rx = tuple(ls.ModemRx(1_000_000, f) for f in heartbeat.take_outbox())
+    bulk.on_tick(ls.Tick(1, 1_000_000, 0, 0, (), optical_rx=rx))
+    first = bulk.status()
+    assert first.links_up == (2,) and first.rx_frames == 1 and bulk.status() is first
+    bulk.on_tick(ls.Tick(2, 1_100_000, 0, 0, ()))
+    assert bulk.status() is first  # a tick without receptions, the link still up: nothing changed
+    params.set("OPT_LINK_WIN_S", 0.05)
+    assert bulk.status().links_up == ()  # the window is read at each call
+    params.set("OPT_LINK_WIN_S", WINDOW_S)
+    bulk.on_tick(ls.Tick(3, 1_000_000 + round(WINDOW_S * US_PER_S), 0, 0, ()))
+    assert bulk.status().links_up == () and bulk.status().rx_frames == 1

@@ -463,3 +463,15 @@ def test_beyond_the_refine_range_the_head_holds_the_rough_angle(tmp_path):
     rig.params.set("OPT_REFINE_RNG_M", 11.0, persist=False)   # now within: dark power starts a sweep
     rig.run(5.0)
     assert rig.align.status().align_state == MEDUSA_ALIGN_STATE_SWEEPING
+
+
+def test_the_status_follows_the_pan_feedback_and_the_reading_even_to_minus_zero(tmp_path):
+    rig = AlignRig(tmp_path)
+    rig.align.pan.position_rad = 0.0
+    first = rig.align.status()
+    assert rig.align.status() is first  # nothing changed: the same status
+    rig.align.pan.position_rad = -0.0
+    assert math.copysign(1.0, rig.align.status().pan_angle_rad) == -1.0
+    rig.power_dbm = -30.0
+    rig.step()
+    assert rig.align.status().rx_power_dbm == -30.0

@@ -132,6 +132,7 @@ class BeamAlignment:
         self._own_id = params.get_int("SYSID_THISMAV")
         self.pan: PanFeedback | None = None    # the pan axis, once built (it reads our target)
         self._plan: list[PlanEntry] = []
+        self._watched: list[tuple[str, FsPath]] | None = None  # _files(), until the plan changes
         self._paths: dict[int, Path] = {}
         self._signature: tuple | None = None
         self._next_poll_s = 0.0
@@ -143,6 +144,7 @@ class BeamAlignment:
         self._state = MEDUSA_ALIGN_STATE_IDLE
         self._target_rad: float | None = PARKED_RAD
         self._power_dbm = math.nan
+        self._last_status: OpticalHeadStatus | None = None
 
     # ------------------------------------------------------------ views
     def pan_target_rad(self) -> float | None:
@@ -160,7 +162,14 @@ class BeamAlignment:
 
     def status(self) -> OpticalHeadStatus:
         pan_rad = self.pan.position_rad if self.pan is not None else math.nan
-        return OpticalHeadStatus(self._partner, pan_rad, self._power_dbm, self._state)
+        last = self._last_status
+        # Built again only when a value changed; the angles are compared by identity (the
+        # same float object is the same value, and -0.0 is never taken for 0.0 nor a NaN
+        # missed), which holds while the servo's feedback and the reading stay the same.
+        if last is None or last.partner_id != self._partner or last.align_state != self._state \
+                or last.pan_angle_rad is not pan_rad or last.rx_power_dbm is not self._power_dbm:
+            last = self._last_status = OpticalHeadStatus(self._partner, pan_rad, self._power_dbm, self._state)
+        return last
 
     # ------------------------------------------------------------ the task
     def alignment_task(self, t_s: float, dt_s: float) -> None:
@@ -217,10 +226,13 @@ class BeamAlignment:
         self._target_rad = PARKED_RAD
 
     # ------------------------------------------------------------ the files
-    def _files(self) -> list[FsPath]:
+    def _files(self) -> list[tuple[str, FsPath]]:
+        """The watched files and their names; kept while the plan that names them is."""
         assert self._fs_root is not None
-        return [plan_file(self._fs_root)] + [partner_path_file(self._fs_root, e.partner)
-                                             for e in self._plan]
+        if self._watched is None:
+            files = [plan_file(self._fs_root)] + [partner_path_file(self._fs_root, e.partner) for e in self._plan]
+            self._watched = [(str(f), f) for f in files]
+        return self._watched
 
     @staticmethod
     def _stamp(path: FsPath) -> tuple[int, int] | None:
@@ -233,17 +245,18 @@ class BeamAlignment:
     def _reload(self, force: bool) -> None:
         if self._fs_root is None:
             return
-        signature = tuple((str(f), self._stamp(f)) for f in self._files())
+        signature = tuple((name, self._stamp(f)) for name, f in self._files())
         if signature == self._signature and not force:
             return
         self._plan = self._read_plan()
+        self._watched = None
         self._paths = {}
         for partner in sorted({e.partner for e in self._plan}):
             path = self._read_path(partner)
             if path is not None:
                 self._paths[partner] = path
         # The plan may name new partners: their files are part of what is watched now.
-        self._signature = tuple((str(f), self._stamp(f)) for f in self._files())
+        self._signature = tuple((name, self._stamp(f)) for name, f in self._files())
 
     def _read_plan(self) -> list[PlanEntry]:
         assert self._fs_root is not None

@@ -233,28 +233,35 @@ class BulkTransfer:
         self._sent_since_run_bytes = 0
         self._bytes_rx = 0
         self._now_s = 0.0
-        # The last status and the link window it was built with. Everything it reads
-        # changes only in on_tick and bulk_task (which drop it on the way out) or is that
-        # parameter (compared at each call), so between them it is rebuilt only once,
-        # however many times the vehicle's status is rebuilt (several times a tick).
+        # The last status, and whether a counter or the partner may have changed since it
+        # was built: only bulk_task and the receptions of on_tick change those (and set the
+        # flag on the way out). What else it holds, the links up, depends on the time and
+        # OPT_LINK_WIN_S too, and is computed again at each call and compared. So the
+        # status is built again only when something in it changed, not at every tick.
         self._status: BulkStatus | None = None
-        self._status_window_s = math.nan
+        self._status_stale = True
+        self._handled: set[int] = set()  # partners whose client handled a reply this tick
 
     # ------------------------------------------------------------ Subsystem
     def tasks(self) -> list[Task]:
         return [self._task]
 
     def on_tick(self, tick: ls.Tick) -> None:
+        self._now_s = tick.t_us / US_PER_S
+        self._link.modem_status = tick.optical_status
         try:
-            self._now_s = tick.t_us / US_PER_S
-            self._link.modem_status = tick.optical_status
             for rx in tick.optical_rx:
                 taken = self._link.receive(rx)
                 if taken is not None:
                     self._take(taken)
-            self._update_log()
         finally:
-            self._status = None
+            if tick.optical_rx:
+                self._status_stale = True
+        if self._handled:
+            # A client's records change only in its own methods: the log needs to look only
+            # at the clients that handled a reply (in the order of a whole update).
+            self._update_log(self._handled)
+            self._handled.clear()
 
     def on_param_changed(self, name: str) -> None:
         pass  # parameters are read where they are used; OPT_BULK_HZ at boot
@@ -266,16 +273,19 @@ class BulkTransfer:
 
     def status(self) -> BulkStatus:
         window_s = self._params["OPT_LINK_WIN_S"]
-        if self._status is None or window_s != self._status_window_s:
-            self._status, self._status_window_s = self._build_status(window_s), window_s
+        link_up = self._current != NO_PARTNER and self.links.up(self._current, self._now_s, window_s)
+        links_up = self.links.links_up(self._now_s, window_s)
+        last = self._status
+        if self._status_stale or last is None or last.link_up != link_up or last.links_up != links_up:
+            self._status, self._status_stale = self._build_status(link_up, links_up), False
         return self._status
 
-    def _build_status(self, window_s: float) -> BulkStatus:
+    def _build_status(self, link_up: bool, links_up: tuple[int, ...]) -> BulkStatus:
         counters = [c.counters for c in self._clients.values()]
         return BulkStatus(
             partner_id=self._current,
-            link_up=self._current != NO_PARTNER and self.links.up(self._current, self._now_s, window_s),
-            links_up=self.links.links_up(self._now_s, window_s),
+            link_up=link_up,
+            links_up=links_up,
             bytes_rx=self._bytes_rx,
             bytes_tx=self._server.stats.bytes_read,
             files_completed=sum(c.files_completed for c in counters),
@@ -293,7 +303,7 @@ class BulkTransfer:
         try:
             self._run_task(t_s)
         finally:
-            self._status = None
+            self._status_stale = True
 
     def _run_task(self, t_s: float) -> None:
         self._now_s = t_s
@@ -361,6 +371,7 @@ class BulkTransfer:
                 self._bytes_rx += len(frame.data)
             client = self._clients.get(rx.sender_id)
             if client is not None:
+                self._handled.add(rx.sender_id)
                 self._send_all(client.handle(rx.msg, self._now_s, frame=frame), self._now_s)
         else:
             self._send_all(self._server.handle(rx.msg, self._now_s, frame=frame), self._now_s)
@@ -372,6 +383,8 @@ class BulkTransfer:
             self._sent_since_run_bytes += sent_bytes
         return sent_bytes
 
-    def _update_log(self) -> None:
+    def _update_log(self, partners: set[int] | None = None) -> None:
+        """Log what happened to the clients' pulls (of ``partners`` only, if given)."""
         for partner, client in self._clients.items():
-            self._log.update(self._now_s, partner, client)
+            if partners is None or partner in partners:
+                self._log.update(self._now_s, partner, client)
