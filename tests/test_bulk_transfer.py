@@ -335,3 +335,10 @@ def test_the_status_is_kept_while_nothing_in_it_changes_and_follows_the_links_in
     params.set("OPT_LINK_WIN_S", WINDOW_S)
     bulk.on_tick(ls.Tick(3, 1_000_000 + round(WINDOW_S * US_PER_S), 0, 0, ()))
     assert bulk.status().links_up == () and bulk.status().rx_frames == 1
+
+
+def test_the_status_is_built_from_its_values_in_the_order_of_its_fields():
+    """BulkTransfer._status_values lists the fields positionally, in this order."""
+    assert list(BulkStatus.__dataclass_fields__) == [
+        "partner_id", "link_up", "links_up", "bytes_rx", "bytes_tx", "files_completed", "bytes_delivered",
+        "bytes_corrupted", "bytes_lost", "resumes", "rx_frames", "rx_rejected"]

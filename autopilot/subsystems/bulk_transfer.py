@@ -240,6 +240,7 @@ class BulkTransfer:
         # status is built again only when something in it changed, not at every tick.
         self._status: BulkStatus | None = None
         self._status_stale = True
+        self._last_values: tuple | None = None  # the fields of self._status
         self._handled: set[int] = set()  # partners whose client handled a reply this tick
 
     # ------------------------------------------------------------ Subsystem
@@ -277,24 +278,19 @@ class BulkTransfer:
         links_up = self.links.links_up(self._now_s, window_s)
         last = self._status
         if self._status_stale or last is None or last.link_up != link_up or last.links_up != links_up:
-            self._status, self._status_stale = self._build_status(link_up, links_up), False
+            values = self._status_values(link_up, links_up)
+            if values != self._last_values:  # most task runs change none of them
+                self._status, self._last_values = BulkStatus(*values), values
+            self._status_stale = False
         return self._status
 
-    def _build_status(self, link_up: bool, links_up: tuple[int, ...]) -> BulkStatus:
+    def _status_values(self, link_up: bool, links_up: tuple[int, ...]) -> tuple:
+        """The fields of the status now, in BulkStatus's order."""
         counters = [c.counters for c in self._clients.values()]
-        return BulkStatus(
-            partner_id=self._current,
-            link_up=link_up,
-            links_up=links_up,
-            bytes_rx=self._bytes_rx,
-            bytes_tx=self._server.stats.bytes_read,
-            files_completed=sum(c.files_completed for c in counters),
-            bytes_delivered=sum(c.bytes_delivered for c in counters),
-            bytes_corrupted=sum(c.bytes_corrupted for c in counters),
-            bytes_lost=sum(c.bytes_lost for c in counters),
-            resumes=sum(c.resumes for c in counters),
-            rx_frames=self._link.rx_frames,
-            rx_rejected=sum(self._link.rx_rejected.values()))
+        return (self._current, link_up, links_up, self._bytes_rx, self._server.stats.bytes_read,
+                sum(c.files_completed for c in counters), sum(c.bytes_delivered for c in counters),
+                sum(c.bytes_corrupted for c in counters), sum(c.bytes_lost for c in counters),
+                sum(c.resumes for c in counters), self._link.rx_frames, sum(self._link.rx_rejected.values()))
 
     # ------------------------------------------------------------ the task
     def bulk_task(self, t_s: float, dt_s: float) -> None:
