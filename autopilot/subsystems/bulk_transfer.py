@@ -151,9 +151,11 @@ class LinkManager:
 
     def __init__(self) -> None:
         self._heard_s: dict[int, float] = {}
+        self.receptions = 0  # calls of heard: what is up changes only with them and the time
 
     def heard(self, vehicle_id: int, t_s: float) -> None:
         self._heard_s[vehicle_id] = max(t_s, self._heard_s.get(vehicle_id, -math.inf))
+        self.receptions += 1
 
     def up(self, vehicle_id: int, now_s: float, window_s: float) -> bool:
         heard_s = self._heard_s.get(vehicle_id)
@@ -241,6 +243,7 @@ class BulkTransfer:
         self._status: BulkStatus | None = None
         self._status_stale = True
         self._last_values: tuple | None = None  # the fields of self._status
+        self._status_at: tuple = ()  # the time, link window and receptions it was checked at
         self._handled: set[int] = set()  # partners whose client handled a reply this tick
 
     # ------------------------------------------------------------ Subsystem
@@ -274,6 +277,10 @@ class BulkTransfer:
 
     def status(self) -> BulkStatus:
         window_s = self._params["OPT_LINK_WIN_S"]
+        at = (self._now_s, window_s, self.links.receptions)
+        if not self._status_stale and at == self._status_at:
+            return self._status  # nothing it holds can have changed (called many times a tick)
+        self._status_at = at
         link_up = self._current != NO_PARTNER and self.links.up(self._current, self._now_s, window_s)
         links_up = self.links.links_up(self._now_s, window_s)
         last = self._status
