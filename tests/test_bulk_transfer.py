@@ -4,12 +4,14 @@ manager; the byte budget; the keep-alive; the transfer log; garbage on the optic
 
 from __future__ import annotations
 
+import io
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from autopilot.links.optical_link import OpticalLink
+from autopilot.mavlink.ftp_client import TransferRecord
 from autopilot.mavlink.ftp_manifest import add_to_manifest, file_sha256
 from autopilot.mavlink.ftp_wire import (
     ERR_UNKNOWN_COMMAND,
@@ -27,6 +29,7 @@ from autopilot.subsystems.bulk_transfer import (
     BulkStatus,
     BulkTransfer,
     LinkManager,
+    TransferLog,
 )
 from autopilot.vehicle import belief
 from messages import lockstep as ls
@@ -286,3 +289,56 @@ def test_the_belief_carries_the_bulk_counters(bulk_rig):
     counters = dict(files_completed=3, bytes_delivered=300_000, bytes_corrupted=7, bytes_lost=11, resumes=2)
     b = belief(replace(rig.vehicle.status(), bulk=BulkStatus(**counters)))
     assert {k: getattr(b, k) for k in counters} == counters
+
+
+class _Pulls:
+    """What the transfer log reads of an FTP client: its records and the pull under way."""
+
+    def __init__(self) -> None:
+        self.records: dict[str, TransferRecord] = {}
+        self.pulling: tuple[str, int] | None = None
+
+
+def test_the_transfer_log_logs_a_final_record_once_and_a_new_pull_of_the_file_again():
+    out = io.StringIO()
+    log = TransferLog(out)
+    pulls = _Pulls()
+    pulls.records["a"] = TransferRecord("a", 10, 1.0)
+    log.update(1.0, 2, pulls)
+    pulls.records["a"].state = "done"
+    for t_s in (2.0, 3.0):
+        log.update(t_s, 2, pulls)
+    pulls.records["a"] = TransferRecord("a", 10, 4.0)  # pulled again (the file changed)
+    log.update(4.0, 2, pulls)
+    pulls.records["a"].state = "failed"
+    log.update(5.0, 2, pulls)
+    log.update(6.0, 2, pulls)
+    rows = [line.split(",")[:4] for line in out.getvalue().splitlines()[1:]]
+    assert rows == [["1.000", "2", "a", "start"], ["2.000", "2", "a", "complete"],
+                    ["4.000", "2", "a", "start"], ["5.000", "2", "a", "lost"]]
+
+
+def test_the_status_is_kept_while_nothing_in_it_changes_and_follows_the_links_in_time(tmp_path):
+    params = ParamStore(None, {"SYSID_THISMAV": 1})
+    bulk = BulkTransfer(params, OpticalLink(1), tmp_path / "fs", partner=lambda: 2)
+    heartbeat = OpticalLink(2)
+    heartbeat.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_SUBMARINE, mav.MAV_AUTOPILOT_GENERIC, 0, 0,
+                                                 mav.MAV_STATE_ACTIVE, 3))
+    rx = tuple(ls.ModemRx(1_000_000, f) for f in heartbeat.take_outbox())
+    bulk.on_tick(ls.Tick(1, 1_000_000, 0, 0, (), optical_rx=rx))
+    first = bulk.status()
+    assert first.links_up == (2,) and first.rx_frames == 1 and bulk.status() is first
+    bulk.on_tick(ls.Tick(2, 1_100_000, 0, 0, ()))
+    assert bulk.status() is first  # a tick without receptions, the link still up: nothing changed
+    params.set("OPT_LINK_WIN_S", 0.05)
+    assert bulk.status().links_up == ()  # the window is read at each call
+    params.set("OPT_LINK_WIN_S", WINDOW_S)
+    bulk.on_tick(ls.Tick(3, 1_000_000 + round(WINDOW_S * US_PER_S), 0, 0, ()))
+    assert bulk.status().links_up == () and bulk.status().rx_frames == 1
+
+
+def test_the_status_is_built_from_its_values_in_the_order_of_its_fields():
+    """BulkTransfer._status_values lists the fields positionally, in this order."""
+    assert list(BulkStatus.__dataclass_fields__) == [
+        "partner_id", "link_up", "links_up", "bytes_rx", "bytes_tx", "files_completed", "bytes_delivered",
+        "bytes_corrupted", "bytes_lost", "resumes", "rx_frames", "rx_rejected"]

@@ -53,7 +53,7 @@ from pathlib import Path
 from typing import Any, Protocol, TextIO
 
 from autopilot.links.optical_link import OpticalLink, OpticalRx
-from autopilot.mavlink.ftp_client import FtpClient
+from autopilot.mavlink.ftp_client import FINAL_STATES, FtpClient, TransferRecord
 from autopilot.mavlink.ftp_server import FtpServer
 from autopilot.mavlink.ftp_wire import (
     MAX_DATA_BYTES,
@@ -91,6 +91,9 @@ KEEPALIVE_BASE_MODE = 0      # no mode is claimed over the optical link
 KEEPALIVE_CUSTOM_MODE = 0
 #: Builds messages with the dialect's field defaults (HEARTBEAT.mavlink_version); no link state.
 _ENCODER = mav.MAVLink(None)
+#: The keep-alive itself: always the same fields, so one message (only packed, never changed).
+KEEPALIVE = _ENCODER.heartbeat_encode(KEEPALIVE_TYPE, KEEPALIVE_AUTOPILOT, KEEPALIVE_BASE_MODE,
+                                      KEEPALIVE_CUSTOM_MODE, KEEPALIVE_STATE)
 NO_PARTNER = 0
 TRANSFER_LOG_COLUMNS = ("t_s", "partner", "file", "event", "offset", "bytes")
 
@@ -148,9 +151,11 @@ class LinkManager:
 
     def __init__(self) -> None:
         self._heard_s: dict[int, float] = {}
+        self.receptions = 0  # calls of heard: what is up changes only with them and the time
 
     def heard(self, vehicle_id: int, t_s: float) -> None:
         self._heard_s[vehicle_id] = max(t_s, self._heard_s.get(vehicle_id, -math.inf))
+        self.receptions += 1
 
     def up(self, vehicle_id: int, now_s: float, window_s: float) -> bool:
         heard_s = self._heard_s.get(vehicle_id)
@@ -170,12 +175,19 @@ class TransferLog:
             self._out.writerow(TRANSFER_LOG_COLUMNS)
         # (partner, file) -> (started_s, resumes, attempts, state) last seen
         self._seen: dict[tuple[int, str], tuple[float, int, int, str]] = {}
+        # (partner, file) -> its record once logged done or failed. Such a record never
+        # changes again (a new pull of the file is a new record: TransferRecord), so it is
+        # passed over while it is the client's record of the file: the log is called every
+        # tick, and looking at every file ever pulled grew with the mission.
+        self._final: dict[tuple[int, str], TransferRecord] = {}
 
     def update(self, t_s: float, partner: int, client: FtpClient) -> None:
         """Rows for whatever happened to ``client``'s files since the last call."""
         pulling = client.pulling
         for name, rec in client.records.items():
             key = (partner, name)
+            if self._final.get(key) is rec:
+                continue
             seen = self._seen.get(key)
             now = (rec.started_s, rec.resumes, rec.attempts, rec.state)
             if seen == now:
@@ -193,6 +205,8 @@ class TransferLog:
             elif rec.state != seen[3] and rec.state == "failed":
                 self._row(t_s, partner, name, "lost", 0, rec.size_bytes)
             self._seen[key] = now
+            if rec.state in FINAL_STATES:
+                self._final[key] = rec
 
     def _row(self, t_s: float, partner: int, name: str, event: str, offset: int, size: int) -> None:
         if self._out is not None:
@@ -221,6 +235,16 @@ class BulkTransfer:
         self._sent_since_run_bytes = 0
         self._bytes_rx = 0
         self._now_s = 0.0
+        # The last status, and whether a counter or the partner may have changed since it
+        # was built: only bulk_task and the receptions of on_tick change those (and set the
+        # flag on the way out). What else it holds, the links up, depends on the time and
+        # OPT_LINK_WIN_S too, and is computed again at each call and compared. So the
+        # status is built again only when something in it changed, not at every tick.
+        self._status: BulkStatus | None = None
+        self._status_stale = True
+        self._last_values: tuple | None = None  # the fields of self._status
+        self._status_at: tuple = ()  # the time, link window and receptions it was checked at
+        self._handled: set[int] = set()  # partners whose client handled a reply this tick
 
     # ------------------------------------------------------------ Subsystem
     def tasks(self) -> list[Task]:
@@ -229,11 +253,19 @@ class BulkTransfer:
     def on_tick(self, tick: ls.Tick) -> None:
         self._now_s = tick.t_us / US_PER_S
         self._link.modem_status = tick.optical_status
-        for rx in tick.optical_rx:
-            taken = self._link.receive(rx)
-            if taken is not None:
-                self._take(taken)
-        self._update_log()
+        try:
+            for rx in tick.optical_rx:
+                taken = self._link.receive(rx)
+                if taken is not None:
+                    self._take(taken)
+        finally:
+            if tick.optical_rx:
+                self._status_stale = True
+        if self._handled:
+            # A client's records change only in its own methods: the log needs to look only
+            # at the clients that handled a reply (in the order of a whole update).
+            self._update_log(self._handled)
+            self._handled.clear()
 
     def on_param_changed(self, name: str) -> None:
         pass  # parameters are read where they are used; OPT_BULK_HZ at boot
@@ -245,25 +277,38 @@ class BulkTransfer:
 
     def status(self) -> BulkStatus:
         window_s = self._params["OPT_LINK_WIN_S"]
+        at = (self._now_s, window_s, self.links.receptions)
+        if not self._status_stale and at == self._status_at:
+            return self._status  # nothing it holds can have changed (called many times a tick)
+        self._status_at = at
+        link_up = self._current != NO_PARTNER and self.links.up(self._current, self._now_s, window_s)
+        links_up = self.links.links_up(self._now_s, window_s)
+        last = self._status
+        if self._status_stale or last is None or last.link_up != link_up or last.links_up != links_up:
+            values = self._status_values(link_up, links_up)
+            if values != self._last_values:  # most task runs change none of them
+                self._status, self._last_values = BulkStatus(*values), values
+            self._status_stale = False
+        return self._status
+
+    def _status_values(self, link_up: bool, links_up: tuple[int, ...]) -> tuple:
+        """The fields of the status now, in BulkStatus's order."""
         counters = [c.counters for c in self._clients.values()]
-        return BulkStatus(
-            partner_id=self._current,
-            link_up=self._current != NO_PARTNER and self.links.up(self._current, self._now_s, window_s),
-            links_up=self.links.links_up(self._now_s, window_s),
-            bytes_rx=self._bytes_rx,
-            bytes_tx=self._server.stats.bytes_read,
-            files_completed=sum(c.files_completed for c in counters),
-            bytes_delivered=sum(c.bytes_delivered for c in counters),
-            bytes_corrupted=sum(c.bytes_corrupted for c in counters),
-            bytes_lost=sum(c.bytes_lost for c in counters),
-            resumes=sum(c.resumes for c in counters),
-            rx_frames=self._link.rx_frames,
-            rx_rejected=sum(self._link.rx_rejected.values()))
+        return (self._current, link_up, links_up, self._bytes_rx, self._server.stats.bytes_read,
+                sum(c.files_completed for c in counters), sum(c.bytes_delivered for c in counters),
+                sum(c.bytes_corrupted for c in counters), sum(c.bytes_lost for c in counters),
+                sum(c.resumes for c in counters), self._link.rx_frames, sum(self._link.rx_rejected.values()))
 
     # ------------------------------------------------------------ the task
     def bulk_task(self, t_s: float, dt_s: float) -> None:
         """Follow the schedule and the link, run the partner's client, stream the server's
         bursts within the byte budget, and keep the link alive."""
+        try:
+            self._run_task(t_s)
+        finally:
+            self._status_stale = True
+
+    def _run_task(self, t_s: float) -> None:
         self._now_s = t_s
         self._follow_partner(t_s)
         budget_bytes = self._budget_bytes()
@@ -277,7 +322,7 @@ class BulkTransfer:
         while budget_bytes > 0 and self._server.bursting:
             budget_bytes -= self._send_all(self._server.poll(t_s), t_s)
         if self._current != NO_PARTNER and self._keepalive_due(t_s):
-            self._send_all([self._keepalive()], t_s)
+            self._send_all([KEEPALIVE], t_s)
         self._sent_since_run_bytes = 0
         self._update_log()
 
@@ -329,9 +374,10 @@ class BulkTransfer:
                 self._bytes_rx += len(frame.data)
             client = self._clients.get(rx.sender_id)
             if client is not None:
-                self._send_all(client.handle(rx.msg, self._now_s), self._now_s)
+                self._handled.add(rx.sender_id)
+                self._send_all(client.handle(rx.msg, self._now_s, frame=frame), self._now_s)
         else:
-            self._send_all(self._server.handle(rx.msg, self._now_s), self._now_s)
+            self._send_all(self._server.handle(rx.msg, self._now_s, frame=frame), self._now_s)
 
     def _send_all(self, msgs: list[Any], t_s: float) -> int:
         sent_bytes = sum(self._link.send(m) for m in msgs)
@@ -340,11 +386,8 @@ class BulkTransfer:
             self._sent_since_run_bytes += sent_bytes
         return sent_bytes
 
-    @staticmethod
-    def _keepalive() -> Any:
-        return _ENCODER.heartbeat_encode(KEEPALIVE_TYPE, KEEPALIVE_AUTOPILOT, KEEPALIVE_BASE_MODE,
-                                         KEEPALIVE_CUSTOM_MODE, KEEPALIVE_STATE)
-
-    def _update_log(self) -> None:
+    def _update_log(self, partners: set[int] | None = None) -> None:
+        """Log what happened to the clients' pulls (of ``partners`` only, if given)."""
         for partner, client in self._clients.items():
-            self._log.update(self._now_s, partner, client)
+            if partners is None or partner in partners:
+                self._log.update(self._now_s, partner, client)
