@@ -55,6 +55,7 @@ import numpy as np
 
 from sitl.optical import link_budget as lb
 from sitl.optical.link_budget import OpticalLinkParams
+from sitl.optical.pair_geometry import PairGeometry, pair_geometry
 
 US_PER_S = 1_000_000
 #: Per frame: 32-bit preamble, 16-bit sync word, 16-bit length and a CRC-32 trailer.
@@ -209,9 +210,9 @@ class OpticalMedium:
         self._busy_until_us = [0] * n_nodes
         self._backlog: list[deque[int]] = [deque() for _ in range(n_nodes)]  # end times
         self._pending: list[_Frame] = []
-        self._power_W = np.zeros((n_nodes, n_nodes))
         self._power_model = PowerModel(params.link, n_nodes)
-        self._errors_rad = np.zeros((n_nodes, n_nodes))
+        #: ranges, pointing errors and powers at the last advance
+        self._geometry = PairGeometry.zeros(n_nodes)
         self._counters = [dict.fromkeys(NodeStats.__dataclass_fields__, 0)
                           for _ in range(n_nodes)]
         #: called as on_transmit(start_us, node, payload) for every frame sent (logs, tests)
@@ -241,19 +242,25 @@ class OpticalMedium:
     def received_power_W(self, receiver: int) -> float:
         """Total optical power on ``receiver``'s detector at the last ``advance``, W."""
         self._check_node(receiver)
-        return float(self._power_W[receiver].sum())
+        return self._geometry.row_power_W[receiver]
 
     def power_from_W(self, receiver: int, sender: int) -> float:
         """Optical power on ``receiver``'s detector from ``sender``'s LED, W (truth)."""
         self._check_node(receiver)
         self._check_node(sender)
-        return float(self._power_W[receiver, sender])
+        return self._geometry.power_W[receiver][sender]
 
     def pointing_error_rad(self, node: int, toward: int) -> float:
         """Head ``node``'s beam axis minus its true bearing to ``toward`` (truth)."""
         self._check_node(node)
         self._check_node(toward)
-        return float(self._errors_rad[node, toward])
+        return self._geometry.errors_rad[node][toward]
+
+    def range_m(self, node: int, other: int) -> float:
+        """Range between heads ``node`` and ``other`` at the last ``advance``, m (truth)."""
+        self._check_node(node)
+        self._check_node(other)
+        return self._geometry.range_m[node][other]
 
     def backlog(self, node: int) -> int:
         """Frames of ``node`` in the air or waiting at the medium's current time."""
@@ -335,9 +342,21 @@ class OpticalMedium:
             raise ValueError(f"t_us = {t_us} is before the medium's time {self._now_us}")
         pos = self._check_positions(positions_ne_m)
         axes = self._check_axes(beam_axes_rad)
+        return self.advance_heads(t_us, pos[:, 0].tolist(), pos[:, 1].tolist(), axes.tolist())
+
+    def advance_heads(self, t_us: int, north_m: list[float], east_m: list[float],
+                      beam_axes_rad: list[float]) -> list[Delivery]:
+        """``advance`` with the geometry as lists of n floats (no arrays to build)."""
+        t_us = _check_time(t_us)
+        if t_us < self._now_us:
+            raise ValueError(f"t_us = {t_us} is before the medium's time {self._now_us}")
+        if not (len(north_m) == len(east_m) == len(beam_axes_rad) == self._n) \
+                or not all(map(math.isfinite, north_m)) or not all(map(math.isfinite, east_m)) \
+                or not all(map(math.isfinite, beam_axes_rad)):
+            raise ValueError(f"the heads' geometry must be {self._n} finite north_m, east_m "
+                             f"and beam axis values")
         self._now_us = t_us
-        self._errors_rad = pointing_errors_rad(pos, axes)
-        self._power_W = self._power_model.matrix_W(pos, self._errors_rad)
+        self._geometry = pair_geometry(north_m, east_m, beam_axes_rad, self._power_model)
         finished = [f for f in self._pending if f.end_us <= t_us]
         if not finished:
             return []
@@ -361,12 +380,12 @@ class OpticalMedium:
         # Always one draw, so the stream does not depend on the outcome.
         u = self._loss_rng.random()
         counters = self._counters[receiver]
-        power_W = float(self._power_W[receiver, frame.sender])
+        power_W = self._geometry.power_W[receiver][frame.sender]
         if power_W <= 0.0:
             counters["lost_no_light"] += 1
             return None
         link = self._params.link
-        interference_W = float(self._power_W[receiver].sum()) - power_W
+        interference_W = self._geometry.row_power_W[receiver] - power_W
         sinr = lb.snr(power_W, link, max(interference_W, 0.0))
         fer = lb.frame_error_rate(lb.bit_error_rate(sinr), self._frame_bits(len(frame.payload)))
         if u < fer:

@@ -56,12 +56,29 @@ OPTICAL_LOG_COLUMNS = (
 
 def head_geometry(states: np.ndarray, pan_rad: np.ndarray, forward_m: float,
                   starboard_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Heads' true (north_m, east_m) positions, (n, 2), and beam axes psi + pan, (n,) rad."""
+    """Heads' true (north_m, east_m) positions, (n, 2), and beam axes psi + pan, (n,) rad
+    (the array form: the reference of ``head_lists``, which the network uses)."""
     psi = states[:, medusa.PSI_RAD]
     cos_psi, sin_psi = np.cos(psi), np.sin(psi)
     north = states[:, medusa.X_M] + forward_m * cos_psi - starboard_m * sin_psi
     east = states[:, medusa.Y_M] + forward_m * sin_psi + starboard_m * cos_psi
     return np.column_stack((north, east)), psi + np.asarray(pan_rad, dtype=float)
+
+
+def head_lists(states: np.ndarray, pan_rad, forward_m: float,
+               starboard_m: float) -> tuple[list[float], list[float], list[float]]:
+    """``head_geometry`` as lists of n floats: north_m, east_m, beam axes (rad).
+
+    The arithmetic is on Python floats (exactly rounded, so the same as numpy's on arrays,
+    in the same order) and the cosines and sines are numpy's over the heading column, so
+    the numbers are the array form's, without its per-call cost on a few heads."""
+    psi = states[:, medusa.PSI_RAD]
+    cos_psi, sin_psi = np.cos(psi).tolist(), np.sin(psi).tolist()
+    x_m, y_m, psi_rad = states[:, medusa.X_M].tolist(), states[:, medusa.Y_M].tolist(), psi.tolist()
+    north = [x + forward_m * c - starboard_m * s for x, c, s in zip(x_m, cos_psi, sin_psi, strict=True)]
+    east = [y + forward_m * s + starboard_m * c for y, c, s in zip(y_m, cos_psi, sin_psi, strict=True)]
+    axes = [heading + float(pan) for heading, pan in zip(psi_rad, pan_rad, strict=True)]
+    return north, east, axes
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,7 +118,6 @@ class OpticalNetwork:
         self._last_rx_us: list[list[int | None]] = [[None] * n_vehicles for _ in range(n_vehicles)]
         self._rx_inbox: list[list[ls.ModemRx]] = [[] for _ in range(n_vehicles)]
         self._power_inbox: list[list[ls.OpticalPower]] = [[] for _ in range(n_vehicles)]
-        self._positions = np.zeros((n_vehicles, 2))
         #: (t_us, states, pan) of the last step, when its geometry was not worked out
         self._stale: tuple[int, np.ndarray, np.ndarray] | None = None
         self.submitted = [0] * n_vehicles
@@ -144,10 +160,9 @@ class OpticalNetwork:
                 self._power_inbox[i].append(ls.OpticalPower(reading_us, dbm))
 
     def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> None:
-        positions, axes = head_geometry(states, pan_rad, self.spec.head_forward_m,
-                                        self.spec.head_starboard_m)
-        self._positions = positions
-        for d in self.medium.advance(t_us, positions, axes):
+        north_m, east_m, axes_rad = head_lists(states, pan_rad, self.spec.head_forward_m,
+                                               self.spec.head_starboard_m)
+        for d in self.medium.advance_heads(t_us, north_m, east_m, axes_rad):
             self.modems[d.receiver].deliver(d)
             self._last_rx_us[d.receiver][d.sender] = d.rx_end_us
 
@@ -174,7 +189,7 @@ class OpticalNetwork:
         pairs = []
         for i, j in combinations(range(self.n), 2):
             pairs.append(PairTruth(
-                i=i, j=j, range_m=float(np.hypot(*(self._positions[j] - self._positions[i]))),
+                i=i, j=j, range_m=self.medium.range_m(i, j),
                 misalign_i_rad=self.medium.pointing_error_rad(i, j),
                 misalign_j_rad=self.medium.pointing_error_rad(j, i),
                 power_i_W=self.medium.power_from_W(i, j), power_j_W=self.medium.power_from_W(j, i),
