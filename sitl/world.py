@@ -343,6 +343,8 @@ class World:
     def _step_optical(self) -> None:
         pan_rad = [vb.pan.advance(self.t_us) for vb in self.vbus]
         self.optical.step(self.t_us, self.state, pan_rad)
+        if not self.optical.has_output():
+            return
         for i in range(self.n):
             rx = self.optical.take_received(i)
             power = self.optical.take_power(i)

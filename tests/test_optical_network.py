@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from messages import dronecan as codec
+from messages import lockstep as ls
 from sitl.devices.pan_servo import PanServoParams
 from sitl.dynamics import medusa
 from sitl.optical.network import OPTICAL_LOG_COLUMNS, OpticalNetwork, head_geometry
@@ -212,3 +213,23 @@ def test_a_servo_travel_that_covers_the_autopilots_clamp_is_accepted(tmp_path: P
     path.write_text("[optical]\nenabled = true\n[pan]\ntravel_deg = 120.0\n"
                     "[autopilot_params]\nOPT_PAN_MAX_DEG = 110.0\n")
     assert load_scenario(path).pan.travel_deg == 120.0
+
+
+def test_status_and_output_flag_agree_with_the_modems_at_every_step() -> None:
+    """The lockstep status is the modem's status (queue, sent, dropped), and has_output says
+    whether take_received / take_power would give anything, step by step."""
+    net = OpticalNetwork(3, OpticalSpec(enabled=True), np.random.default_rng(4))
+    states = side_by_side(3)
+    facing = [STARBOARD_RAD, -STARBOARD_RAD, 0.0]
+    for k in range(60):
+        t_us = k * STEP_US
+        if k % 7 == 0:
+            net.submit(k % 3, (b"x" * (1 + 37 * k % 280), b"", b"y" * 300), t_us)
+        net.step(t_us, states, facing)
+        for i in range(3):
+            st = net.modems[i].status
+            assert net.status(i) == ls.ModemStatus(st.queue_len, st.sent, st.dropped)
+        waiting = net.has_output()
+        taken = [(net.take_received(i), net.take_power(i)) for i in range(3)]
+        assert waiting == any(rx or power for rx, power in taken)
+        assert not net.has_output()

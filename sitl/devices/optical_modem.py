@@ -137,10 +137,20 @@ class OpticalModem:
     @property
     def status(self) -> OpticalModemStatus:
         return OpticalModemStatus(
-            queue_len=self._medium.backlog(self._node),
-            sent=self._medium.stats[self._node].sent, received=self._received,
+            queue_len=self.queue_len, sent=self._medium.sent(self._node), received=self._received,
             drops_queue_full=self._drops_queue_full, drops_too_long=self._drops_too_long,
             drops_invalid=self._drops_invalid, drops_rx_overflow=self._drops_rx_overflow)
+
+    @property
+    def queue_len(self) -> int:
+        """Frames of this head in the air or waiting (``status.queue_len``)."""
+        return self._medium.backlog(self._node)
+
+    @property
+    def dropped(self) -> int:
+        """``status.dropped`` without building the status."""
+        return (self._drops_queue_full + self._drops_too_long + self._drops_invalid
+                + self._drops_rx_overflow)
 
     def submit(self, payload: bytes, t_us: int) -> bool:
         """Queue a frame on the head at ``t_us``; False (and counted) if refused."""
@@ -165,6 +175,10 @@ class OpticalModem:
             return
         self._inbox.append((delivery.payload, delivery.rx_end_us))
         self._received += 1
+
+    def has_received(self) -> bool:
+        """Whether decoded frames wait for ``take_received``."""
+        return bool(self._inbox)
 
     def reading_due(self, t_us: int) -> bool:
         """Whether ``step(t_us)`` takes a photodiode reading (it reads the medium's power)."""

@@ -210,9 +210,14 @@ class OpticalMedium:
         self._busy_until_us = [0] * n_nodes
         self._backlog: list[deque[int]] = [deque() for _ in range(n_nodes)]  # end times
         self._pending: list[_Frame] = []
+        #: the earliest end of a pending frame (None: none pending); kept by send and advance
+        self._next_end_us: int | None = None
         self._power_model = PowerModel(params.link, n_nodes)
         #: ranges, pointing errors and powers at the last advance
         self._geometry = PairGeometry.zeros(n_nodes)
+        #: (receiver, sender, frame bits) -> (SINR, FER) at that geometry: emptied with every
+        #: new geometry (the two are pure functions of it and the frame's length)
+        self._link_cache: dict[tuple[int, int, int], tuple[float, float]] = {}
         self._counters = [dict.fromkeys(NodeStats.__dataclass_fields__, 0)
                           for _ in range(n_nodes)]
         #: called as on_transmit(start_us, node, payload) for every frame sent (logs, tests)
@@ -232,6 +237,16 @@ class OpticalMedium:
     def stats(self) -> tuple[NodeStats, ...]:
         """A snapshot of every node's counters, indexed by node."""
         return tuple(NodeStats(**c) for c in self._counters)
+
+    def sent(self, node: int) -> int:
+        """Frames ``node`` has put in the air (``stats[node].sent`` without the snapshot)."""
+        self._check_node(node)
+        return self._counters[node]["sent"]
+
+    @property
+    def geometry(self) -> PairGeometry:
+        """Ranges, pointing errors and powers at the last ``advance`` (truth; not to modify)."""
+        return self._geometry
 
     def airtime_us(self, n_bytes: int) -> int:
         """Channel time of a frame of ``n_bytes``: (overhead + 8 * bytes) / bit rate."""
@@ -308,6 +323,8 @@ class OpticalMedium:
         backlog.append(end_us)
         self._pending.append(_Frame(seq=self._seq, sender=node, payload=payload,
                                     start_us=start_us, end_us=end_us))
+        if self._next_end_us is None or end_us < self._next_end_us:
+            self._next_end_us = end_us
         self._seq += 1
         counters["sent"] += 1
         counters["airtime_us"] += airtime_us
@@ -317,7 +334,7 @@ class OpticalMedium:
 
     def frames_due(self, t_us: int) -> bool:
         """Whether a frame in the air ends by ``t_us`` (so ``advance`` has one to judge)."""
-        return any(f.end_us <= t_us for f in self._pending)
+        return self._next_end_us is not None and self._next_end_us <= t_us
 
     def advance_clock(self, t_us: int) -> None:
         """Move the medium's time to ``t_us`` without new geometry: for steps where no frame
@@ -357,10 +374,12 @@ class OpticalMedium:
                              f"and beam axis values")
         self._now_us = t_us
         self._geometry = pair_geometry(north_m, east_m, beam_axes_rad, self._power_model)
-        finished = [f for f in self._pending if f.end_us <= t_us]
-        if not finished:
+        self._link_cache.clear()
+        if not self.frames_due(t_us):
             return []
+        finished = [f for f in self._pending if f.end_us <= t_us]
         self._pending = [f for f in self._pending if f.end_us > t_us]
+        self._next_end_us = min((f.end_us for f in self._pending), default=None)
         judged = sorted(((f.end_us, receiver, f.seq, f) for f in finished
                          for receiver in range(self._n) if receiver != f.sender),
                         key=lambda item: item[:3])
@@ -384,10 +403,13 @@ class OpticalMedium:
         if power_W <= 0.0:
             counters["lost_no_light"] += 1
             return None
-        link = self._params.link
-        interference_W = self._geometry.row_power_W[receiver] - power_W
-        sinr = lb.snr(power_W, link, max(interference_W, 0.0))
-        fer = lb.frame_error_rate(lb.bit_error_rate(sinr), self._frame_bits(len(frame.payload)))
+        key = (receiver, frame.sender, self._frame_bits(len(frame.payload)))
+        cached = self._link_cache.get(key)
+        if cached is None:
+            interference_W = self._geometry.row_power_W[receiver] - power_W
+            sinr = lb.snr(power_W, self._params.link, max(interference_W, 0.0))
+            cached = self._link_cache[key] = (sinr, lb.frame_error_rate(lb.bit_error_rate(sinr), key[2]))
+        sinr, fer = cached
         if u < fer:
             counters["lost_errors"] += 1
             return None

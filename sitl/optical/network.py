@@ -146,18 +146,25 @@ class OpticalNetwork:
         snapshot (then from the step's states, kept for it). Between, the medium's clock
         moves alone. Every value read is the one an every-step computation would give, at a
         fifth of the cost on an idle link (readings at 20 Hz, physics at 100 Hz)."""
-        if self.medium.frames_due(t_us) or any(m.reading_due(t_us) for m in self.modems):
-            self._stale = None
-            self._update_geometry(t_us, states, pan_rad)
-        else:
+        if not (self.medium.frames_due(t_us) or any(m.reading_due(t_us) or m.has_received()
+                                                    for m in self.modems)):
+            # Nothing to decide, read or pass on (a snapshot may have judged a frame that
+            # ended at its step: then its delivery waits in the modem for this loop).
             self.medium.advance_clock(t_us)
             self._stale = (t_us, np.array(states, dtype=float), np.array(pan_rad, dtype=float))
+            return
+        self._stale = None
+        self._update_geometry(t_us, states, pan_rad)
         for i, modem in enumerate(self.modems):
             modem.step(t_us)
             for payload, rx_us in modem.take_received():
                 self._rx_inbox[i].append(ls.ModemRx(rx_us, payload))
             for reading_us, dbm in modem.take_power_readings():
                 self._power_inbox[i].append(ls.OpticalPower(reading_us, dbm))
+
+    def has_output(self) -> bool:
+        """Whether a vehicle has receptions or readings waiting (``take_received``/``take_power``)."""
+        return any(self._rx_inbox) or any(self._power_inbox)
 
     def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> None:
         north_m, east_m, axes_rad = head_lists(states, pan_rad, self.spec.head_forward_m,
@@ -175,8 +182,8 @@ class OpticalNetwork:
         return out
 
     def status(self, vehicle: int) -> ls.ModemStatus:
-        st = self.modems[vehicle].status
-        return ls.ModemStatus(st.queue_len, st.sent, st.dropped)
+        modem = self.modems[vehicle]
+        return ls.ModemStatus(modem.queue_len, self.medium.sent(vehicle), modem.dropped)
 
     # ---------------------------------------------------------------- truth
     def snapshot(self, t_us: int) -> OpticalSnapshot:
@@ -186,13 +193,13 @@ class OpticalNetwork:
             self._stale = None
             # No frame ends by then (step checked), so this judges nothing: geometry only.
             self._update_geometry(stale_t_us, states, pan_rad)
+        geo = self.medium.geometry
         pairs = []
         for i, j in combinations(range(self.n), 2):
             pairs.append(PairTruth(
-                i=i, j=j, range_m=self.medium.range_m(i, j),
-                misalign_i_rad=self.medium.pointing_error_rad(i, j),
-                misalign_j_rad=self.medium.pointing_error_rad(j, i),
-                power_i_W=self.medium.power_from_W(i, j), power_j_W=self.medium.power_from_W(j, i),
+                i=i, j=j, range_m=geo.range_m[i][j],
+                misalign_i_rad=geo.errors_rad[i][j], misalign_j_rad=geo.errors_rad[j][i],
+                power_i_W=geo.power_W[i][j], power_j_W=geo.power_W[j][i],
                 rx_i_from_j=self._recent(i, j, t_us), rx_j_from_i=self._recent(j, i, t_us)))
         return OpticalSnapshot(t_us, tuple(pairs))
 
