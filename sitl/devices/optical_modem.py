@@ -176,9 +176,10 @@ class OpticalModem:
         self._inbox.append((delivery.payload, delivery.rx_end_us))
         self._received += 1
 
-    def has_received(self) -> bool:
-        """Whether decoded frames wait for ``take_received``."""
-        return bool(self._inbox)
+    @property
+    def next_reading_us(self) -> int:
+        """When the next photodiode reading is due (``step`` moves it on)."""
+        return self._next_report_us
 
     def reading_due(self, t_us: int) -> bool:
         """Whether ``step(t_us)`` takes a photodiode reading (it reads the medium's power)."""

@@ -118,6 +118,10 @@ class OpticalNetwork:
         self._last_rx_us: list[list[int | None]] = [[None] * n_vehicles for _ in range(n_vehicles)]
         self._rx_inbox: list[list[ls.ModemRx]] = [[] for _ in range(n_vehicles)]
         self._power_inbox: list[list[ls.OpticalPower]] = [[] for _ in range(n_vehicles)]
+        #: the earliest photodiode reading due (the modems' schedules move only in step)
+        self._next_reading_us = min(m.next_reading_us for m in self.modems)
+        #: a snapshot's geometry decided a frame: its delivery waits in the modem for step
+        self._held_deliveries = False
         #: (t_us, states, pan) of the last step, when its geometry was not worked out
         self._stale: tuple[int, np.ndarray, np.ndarray] | None = None
         self.submitted = [0] * n_vehicles
@@ -146,14 +150,14 @@ class OpticalNetwork:
         snapshot (then from the step's states, kept for it). Between, the medium's clock
         moves alone. Every value read is the one an every-step computation would give, at a
         fifth of the cost on an idle link (readings at 20 Hz, physics at 100 Hz)."""
-        if not (self.medium.frames_due(t_us) or any(m.reading_due(t_us) or m.has_received()
-                                                    for m in self.modems)):
-            # Nothing to decide, read or pass on (a snapshot may have judged a frame that
-            # ended at its step: then its delivery waits in the modem for this loop).
+        if not (self.medium.frames_due(t_us) or t_us >= self._next_reading_us
+                or self._held_deliveries):
+            # Nothing to decide, read or pass on
             self.medium.advance_clock(t_us)
             self._stale = (t_us, np.array(states, dtype=float), np.array(pan_rad, dtype=float))
             return
         self._stale = None
+        self._held_deliveries = False
         self._update_geometry(t_us, states, pan_rad)
         for i, modem in enumerate(self.modems):
             modem.step(t_us)
@@ -161,17 +165,21 @@ class OpticalNetwork:
                 self._rx_inbox[i].append(ls.ModemRx(rx_us, payload))
             for reading_us, dbm in modem.take_power_readings():
                 self._power_inbox[i].append(ls.OpticalPower(reading_us, dbm))
+        self._next_reading_us = min(m.next_reading_us for m in self.modems)
 
     def has_output(self) -> bool:
         """Whether a vehicle has receptions or readings waiting (``take_received``/``take_power``)."""
         return any(self._rx_inbox) or any(self._power_inbox)
 
-    def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> None:
+    def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> int:
+        """The medium's geometry at t_us; returns the frames delivered to the modems."""
         north_m, east_m, axes_rad = head_lists(states, pan_rad, self.spec.head_forward_m,
                                                self.spec.head_starboard_m)
-        for d in self.medium.advance_heads(t_us, north_m, east_m, axes_rad):
+        deliveries = self.medium.advance_heads(t_us, north_m, east_m, axes_rad)
+        for d in deliveries:
             self.modems[d.receiver].deliver(d)
             self._last_rx_us[d.receiver][d.sender] = d.rx_end_us
+        return len(deliveries)
 
     def take_received(self, vehicle: int) -> tuple[ls.ModemRx, ...]:
         out, self._rx_inbox[vehicle] = tuple(self._rx_inbox[vehicle]), []
@@ -191,8 +199,10 @@ class OpticalNetwork:
         if self._stale is not None:
             stale_t_us, states, pan_rad = self._stale
             self._stale = None
-            # No frame ends by then (step checked), so this judges nothing: geometry only.
-            self._update_geometry(stale_t_us, states, pan_rad)
+            # No frame ended by then when step looked; one sent since with no airtime (a very
+            # fast link) may have: its delivery then waits in the modem for the next step.
+            if self._update_geometry(stale_t_us, states, pan_rad):
+                self._held_deliveries = True
         geo = self.medium.geometry
         pairs = []
         for i, j in combinations(range(self.n), 2):
