@@ -280,7 +280,13 @@ class OpticalMedium:
     def backlog(self, node: int) -> int:
         """Frames of ``node`` in the air or waiting at the medium's current time."""
         self._check_node(node)
-        return sum(1 for end_us in self._backlog[node] if end_us > self._now_us)
+        # End times only grow (frames go back to back), and the medium's time never goes
+        # back: the frames that have ended are the front of the deque, and send would drop
+        # them before looking at it anyway.
+        backlog = self._backlog[node]
+        while backlog and backlog[0] <= self._now_us:
+            backlog.popleft()
+        return len(backlog)
 
     def busy_until_us(self, node: int) -> int:
         """When ``node``'s last queued frame ends (its next frame can start then)."""

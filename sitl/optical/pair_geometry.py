@@ -78,8 +78,8 @@ def pair_geometry(north_m: list[float], east_m: list[float], axes_rad: list[floa
     n = len(axes_rad)
     pairs, reverse = _pairs(n)
     # [i, j] differences are j's coordinate minus i's, as in the reference arrays
-    dn = [north_m[j] - north_m[i] for i, j in pairs]
-    de = [east_m[j] - east_m[i] for i, j in pairs]
+    dn = np.array([north_m[j] - north_m[i] for i, j in pairs], dtype=float)
+    de = np.array([east_m[j] - east_m[i] for i, j in pairs], dtype=float)
     bearing = np.arctan2(de, dn).tolist()
     range_list = np.hypot(dn, de).tolist()
     errors = _zeros(n)
