@@ -55,6 +55,7 @@ import numpy as np
 
 from sitl.optical import link_budget as lb
 from sitl.optical.link_budget import OpticalLinkParams
+from sitl.optical.pair_geometry import PairGeometry, pair_geometry
 
 US_PER_S = 1_000_000
 #: Per frame: 32-bit preamble, 16-bit sync word, 16-bit length and a CRC-32 trailer.
@@ -209,9 +210,14 @@ class OpticalMedium:
         self._busy_until_us = [0] * n_nodes
         self._backlog: list[deque[int]] = [deque() for _ in range(n_nodes)]  # end times
         self._pending: list[_Frame] = []
-        self._power_W = np.zeros((n_nodes, n_nodes))
+        #: the earliest end of a pending frame (None: none pending); kept by send and advance
+        self._next_end_us: int | None = None
         self._power_model = PowerModel(params.link, n_nodes)
-        self._errors_rad = np.zeros((n_nodes, n_nodes))
+        #: ranges, pointing errors and powers at the last advance
+        self._geometry = PairGeometry.zeros(n_nodes)
+        #: (receiver, sender, frame bits) -> (SINR, FER) at that geometry: emptied with every
+        #: new geometry (the two are pure functions of it and the frame's length)
+        self._link_cache: dict[tuple[int, int, int], tuple[float, float]] = {}
         self._counters = [dict.fromkeys(NodeStats.__dataclass_fields__, 0)
                           for _ in range(n_nodes)]
         #: called as on_transmit(start_us, node, payload) for every frame sent (logs, tests)
@@ -232,6 +238,16 @@ class OpticalMedium:
         """A snapshot of every node's counters, indexed by node."""
         return tuple(NodeStats(**c) for c in self._counters)
 
+    def sent(self, node: int) -> int:
+        """Frames ``node`` has put in the air (``stats[node].sent`` without the snapshot)."""
+        self._check_node(node)
+        return self._counters[node]["sent"]
+
+    @property
+    def geometry(self) -> PairGeometry:
+        """Ranges, pointing errors and powers at the last ``advance`` (truth; not to modify)."""
+        return self._geometry
+
     def airtime_us(self, n_bytes: int) -> int:
         """Channel time of a frame of ``n_bytes``: (overhead + 8 * bytes) / bit rate."""
         if isinstance(n_bytes, bool) or not isinstance(n_bytes, int) or n_bytes < 0:
@@ -241,24 +257,36 @@ class OpticalMedium:
     def received_power_W(self, receiver: int) -> float:
         """Total optical power on ``receiver``'s detector at the last ``advance``, W."""
         self._check_node(receiver)
-        return float(self._power_W[receiver].sum())
+        return self._geometry.row_power_W[receiver]
 
     def power_from_W(self, receiver: int, sender: int) -> float:
         """Optical power on ``receiver``'s detector from ``sender``'s LED, W (truth)."""
         self._check_node(receiver)
         self._check_node(sender)
-        return float(self._power_W[receiver, sender])
+        return self._geometry.power_W[receiver][sender]
 
     def pointing_error_rad(self, node: int, toward: int) -> float:
         """Head ``node``'s beam axis minus its true bearing to ``toward`` (truth)."""
         self._check_node(node)
         self._check_node(toward)
-        return float(self._errors_rad[node, toward])
+        return self._geometry.errors_rad[node][toward]
+
+    def range_m(self, node: int, other: int) -> float:
+        """Range between heads ``node`` and ``other`` at the last ``advance``, m (truth)."""
+        self._check_node(node)
+        self._check_node(other)
+        return self._geometry.range_m[node][other]
 
     def backlog(self, node: int) -> int:
         """Frames of ``node`` in the air or waiting at the medium's current time."""
         self._check_node(node)
-        return sum(1 for end_us in self._backlog[node] if end_us > self._now_us)
+        # End times only grow (frames go back to back), and the medium's time never goes
+        # back: the frames that have ended are the front of the deque, and send would drop
+        # them before looking at it anyway.
+        backlog = self._backlog[node]
+        while backlog and backlog[0] <= self._now_us:
+            backlog.popleft()
+        return len(backlog)
 
     def busy_until_us(self, node: int) -> int:
         """When ``node``'s last queued frame ends (its next frame can start then)."""
@@ -301,6 +329,8 @@ class OpticalMedium:
         backlog.append(end_us)
         self._pending.append(_Frame(seq=self._seq, sender=node, payload=payload,
                                     start_us=start_us, end_us=end_us))
+        if self._next_end_us is None or end_us < self._next_end_us:
+            self._next_end_us = end_us
         self._seq += 1
         counters["sent"] += 1
         counters["airtime_us"] += airtime_us
@@ -310,7 +340,7 @@ class OpticalMedium:
 
     def frames_due(self, t_us: int) -> bool:
         """Whether a frame in the air ends by ``t_us`` (so ``advance`` has one to judge)."""
-        return any(f.end_us <= t_us for f in self._pending)
+        return self._next_end_us is not None and self._next_end_us <= t_us
 
     def advance_clock(self, t_us: int) -> None:
         """Move the medium's time to ``t_us`` without new geometry: for steps where no frame
@@ -335,13 +365,27 @@ class OpticalMedium:
             raise ValueError(f"t_us = {t_us} is before the medium's time {self._now_us}")
         pos = self._check_positions(positions_ne_m)
         axes = self._check_axes(beam_axes_rad)
+        return self.advance_heads(t_us, pos[:, 0].tolist(), pos[:, 1].tolist(), axes.tolist())
+
+    def advance_heads(self, t_us: int, north_m: list[float], east_m: list[float],
+                      beam_axes_rad: list[float]) -> list[Delivery]:
+        """``advance`` with the geometry as lists of n floats (no arrays to build)."""
+        t_us = _check_time(t_us)
+        if t_us < self._now_us:
+            raise ValueError(f"t_us = {t_us} is before the medium's time {self._now_us}")
+        if not (len(north_m) == len(east_m) == len(beam_axes_rad) == self._n) \
+                or not all(map(math.isfinite, north_m)) or not all(map(math.isfinite, east_m)) \
+                or not all(map(math.isfinite, beam_axes_rad)):
+            raise ValueError(f"the heads' geometry must be {self._n} finite north_m, east_m "
+                             f"and beam axis values")
         self._now_us = t_us
-        self._errors_rad = pointing_errors_rad(pos, axes)
-        self._power_W = self._power_model.matrix_W(pos, self._errors_rad)
-        finished = [f for f in self._pending if f.end_us <= t_us]
-        if not finished:
+        self._geometry = pair_geometry(north_m, east_m, beam_axes_rad, self._power_model)
+        self._link_cache.clear()
+        if not self.frames_due(t_us):
             return []
+        finished = [f for f in self._pending if f.end_us <= t_us]
         self._pending = [f for f in self._pending if f.end_us > t_us]
+        self._next_end_us = min((f.end_us for f in self._pending), default=None)
         judged = sorted(((f.end_us, receiver, f.seq, f) for f in finished
                          for receiver in range(self._n) if receiver != f.sender),
                         key=lambda item: item[:3])
@@ -361,14 +405,17 @@ class OpticalMedium:
         # Always one draw, so the stream does not depend on the outcome.
         u = self._loss_rng.random()
         counters = self._counters[receiver]
-        power_W = float(self._power_W[receiver, frame.sender])
+        power_W = self._geometry.power_W[receiver][frame.sender]
         if power_W <= 0.0:
             counters["lost_no_light"] += 1
             return None
-        link = self._params.link
-        interference_W = float(self._power_W[receiver].sum()) - power_W
-        sinr = lb.snr(power_W, link, max(interference_W, 0.0))
-        fer = lb.frame_error_rate(lb.bit_error_rate(sinr), self._frame_bits(len(frame.payload)))
+        key = (receiver, frame.sender, self._frame_bits(len(frame.payload)))
+        cached = self._link_cache.get(key)
+        if cached is None:
+            interference_W = self._geometry.row_power_W[receiver] - power_W
+            sinr = lb.snr(power_W, self._params.link, max(interference_W, 0.0))
+            cached = self._link_cache[key] = (sinr, lb.frame_error_rate(lb.bit_error_rate(sinr), key[2]))
+        sinr, fer = cached
         if u < fer:
             counters["lost_errors"] += 1
             return None

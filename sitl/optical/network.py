@@ -56,12 +56,29 @@ OPTICAL_LOG_COLUMNS = (
 
 def head_geometry(states: np.ndarray, pan_rad: np.ndarray, forward_m: float,
                   starboard_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """Heads' true (north_m, east_m) positions, (n, 2), and beam axes psi + pan, (n,) rad."""
+    """Heads' true (north_m, east_m) positions, (n, 2), and beam axes psi + pan, (n,) rad
+    (the array form: the reference of ``head_lists``, which the network uses)."""
     psi = states[:, medusa.PSI_RAD]
     cos_psi, sin_psi = np.cos(psi), np.sin(psi)
     north = states[:, medusa.X_M] + forward_m * cos_psi - starboard_m * sin_psi
     east = states[:, medusa.Y_M] + forward_m * sin_psi + starboard_m * cos_psi
     return np.column_stack((north, east)), psi + np.asarray(pan_rad, dtype=float)
+
+
+def head_lists(states: np.ndarray, pan_rad, forward_m: float,
+               starboard_m: float) -> tuple[list[float], list[float], list[float]]:
+    """``head_geometry`` as lists of n floats: north_m, east_m, beam axes (rad).
+
+    The arithmetic is on Python floats (exactly rounded, so the same as numpy's on arrays,
+    in the same order) and the cosines and sines are numpy's over the heading column, so
+    the numbers are the array form's, without its per-call cost on a few heads."""
+    psi = states[:, medusa.PSI_RAD]
+    cos_psi, sin_psi = np.cos(psi).tolist(), np.sin(psi).tolist()
+    x_m, y_m, psi_rad = states[:, medusa.X_M].tolist(), states[:, medusa.Y_M].tolist(), psi.tolist()
+    north = [x + forward_m * c - starboard_m * s for x, c, s in zip(x_m, cos_psi, sin_psi, strict=True)]
+    east = [y + forward_m * s + starboard_m * c for y, c, s in zip(y_m, cos_psi, sin_psi, strict=True)]
+    axes = [heading + float(pan) for heading, pan in zip(psi_rad, pan_rad, strict=True)]
+    return north, east, axes
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,7 +118,10 @@ class OpticalNetwork:
         self._last_rx_us: list[list[int | None]] = [[None] * n_vehicles for _ in range(n_vehicles)]
         self._rx_inbox: list[list[ls.ModemRx]] = [[] for _ in range(n_vehicles)]
         self._power_inbox: list[list[ls.OpticalPower]] = [[] for _ in range(n_vehicles)]
-        self._positions = np.zeros((n_vehicles, 2))
+        #: the earliest photodiode reading due (the modems' schedules move only in step)
+        self._next_reading_us = min(m.next_reading_us for m in self.modems)
+        #: a snapshot's geometry decided a frame: its delivery waits in the modem for step
+        self._held_deliveries = False
         #: (t_us, states, pan) of the last step, when its geometry was not worked out
         self._stale: tuple[int, np.ndarray, np.ndarray] | None = None
         self.submitted = [0] * n_vehicles
@@ -130,26 +150,36 @@ class OpticalNetwork:
         snapshot (then from the step's states, kept for it). Between, the medium's clock
         moves alone. Every value read is the one an every-step computation would give, at a
         fifth of the cost on an idle link (readings at 20 Hz, physics at 100 Hz)."""
-        if self.medium.frames_due(t_us) or any(m.reading_due(t_us) for m in self.modems):
-            self._stale = None
-            self._update_geometry(t_us, states, pan_rad)
-        else:
+        if not (self.medium.frames_due(t_us) or t_us >= self._next_reading_us
+                or self._held_deliveries):
+            # Nothing to decide, read or pass on
             self.medium.advance_clock(t_us)
             self._stale = (t_us, np.array(states, dtype=float), np.array(pan_rad, dtype=float))
+            return
+        self._stale = None
+        self._held_deliveries = False
+        self._update_geometry(t_us, states, pan_rad)
         for i, modem in enumerate(self.modems):
             modem.step(t_us)
             for payload, rx_us in modem.take_received():
                 self._rx_inbox[i].append(ls.ModemRx(rx_us, payload))
             for reading_us, dbm in modem.take_power_readings():
                 self._power_inbox[i].append(ls.OpticalPower(reading_us, dbm))
+        self._next_reading_us = min(m.next_reading_us for m in self.modems)
 
-    def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> None:
-        positions, axes = head_geometry(states, pan_rad, self.spec.head_forward_m,
-                                        self.spec.head_starboard_m)
-        self._positions = positions
-        for d in self.medium.advance(t_us, positions, axes):
+    def has_output(self) -> bool:
+        """Whether a vehicle has receptions or readings waiting (``take_received``/``take_power``)."""
+        return any(self._rx_inbox) or any(self._power_inbox)
+
+    def _update_geometry(self, t_us: int, states: np.ndarray, pan_rad) -> int:
+        """The medium's geometry at t_us; returns the frames delivered to the modems."""
+        north_m, east_m, axes_rad = head_lists(states, pan_rad, self.spec.head_forward_m,
+                                               self.spec.head_starboard_m)
+        deliveries = self.medium.advance_heads(t_us, north_m, east_m, axes_rad)
+        for d in deliveries:
             self.modems[d.receiver].deliver(d)
             self._last_rx_us[d.receiver][d.sender] = d.rx_end_us
+        return len(deliveries)
 
     def take_received(self, vehicle: int) -> tuple[ls.ModemRx, ...]:
         out, self._rx_inbox[vehicle] = tuple(self._rx_inbox[vehicle]), []
@@ -160,8 +190,8 @@ class OpticalNetwork:
         return out
 
     def status(self, vehicle: int) -> ls.ModemStatus:
-        st = self.modems[vehicle].status
-        return ls.ModemStatus(st.queue_len, st.sent, st.dropped)
+        modem = self.modems[vehicle]
+        return ls.ModemStatus(modem.queue_len, self.medium.sent(vehicle), modem.dropped)
 
     # ---------------------------------------------------------------- truth
     def snapshot(self, t_us: int) -> OpticalSnapshot:
@@ -169,15 +199,17 @@ class OpticalNetwork:
         if self._stale is not None:
             stale_t_us, states, pan_rad = self._stale
             self._stale = None
-            # No frame ends by then (step checked), so this judges nothing: geometry only.
-            self._update_geometry(stale_t_us, states, pan_rad)
+            # No frame ended by then when step looked; one sent since with no airtime (a very
+            # fast link) may have: its delivery then waits in the modem for the next step.
+            if self._update_geometry(stale_t_us, states, pan_rad):
+                self._held_deliveries = True
+        geo = self.medium.geometry
         pairs = []
         for i, j in combinations(range(self.n), 2):
             pairs.append(PairTruth(
-                i=i, j=j, range_m=float(np.hypot(*(self._positions[j] - self._positions[i]))),
-                misalign_i_rad=self.medium.pointing_error_rad(i, j),
-                misalign_j_rad=self.medium.pointing_error_rad(j, i),
-                power_i_W=self.medium.power_from_W(i, j), power_j_W=self.medium.power_from_W(j, i),
+                i=i, j=j, range_m=geo.range_m[i][j],
+                misalign_i_rad=geo.errors_rad[i][j], misalign_j_rad=geo.errors_rad[j][i],
+                power_i_W=geo.power_W[i][j], power_j_W=geo.power_W[j][i],
                 rx_i_from_j=self._recent(i, j, t_us), rx_j_from_i=self._recent(j, i, t_us)))
         return OpticalSnapshot(t_us, tuple(pairs))
 
