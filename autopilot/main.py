@@ -52,7 +52,7 @@ from autopilot.subsystems.bulk_transfer import BulkTransfer
 from autopilot.subsystems.can_bus import CanBusPort
 from autopilot.subsystems.mission_manager import vehicle_mission
 from autopilot.subsystems.survey_recorder import SurveyRecorder
-from autopilot.vehicle import Vehicle, belief
+from autopilot.vehicle import Vehicle, belief_record
 from messages import lockstep as ls
 from messages.geodesy import DEFAULT_ORIGIN, GeodeticOrigin
 from messages.wpl import read_wpl
@@ -257,8 +257,9 @@ def main(argv: list[str] | None = None) -> int:
             scheduler.run(tick.t_us)
             if ground is not None:
                 ground.report()
-            client.done(tick.seq, can_port.tx_count, belief(vehicle.status()), vehicle.coordination.take_modem_frames(),
-                        bulk.take_optical_frames() if bulk is not None else ())
+            client.done_values(tick.seq, can_port.tx_count, *belief_record(vehicle.status()),
+                               vehicle.coordination.take_modem_frames(),
+                               bulk.take_optical_frames() if bulk is not None else ())
             if ground is not None and ground.reboot_requested:
                 log.warning("vehicle %d: rebooting at t=%.2f s", args.vehicle_id, tick.t_us / US_PER_S)
                 status = ls.REBOOT_EXIT_STATUS

@@ -265,23 +265,33 @@ class Vehicle:
 
 def belief(status: VehicleStatus) -> ls.Belief:
     """The lockstep DONE's belief record (SITL instrumentation for the run log)."""
+    record, coord_rejected = belief_record(status)
+    return ls.Belief(*record, coord_rejected=coord_rejected)
+
+
+def belief_record(status: VehicleStatus) -> tuple[tuple[float | int, ...], tuple[int, ...]]:
+    """The fields of ``belief(status)`` as ls.encode_done_values takes them: those before
+    coord_rejected in the Belief's order, then coord_rejected (so each tick's DONE is packed
+    without building a Belief)."""
     e = status.navigation.estimate
     m = status.mission
-    return ls.Belief(
-        north_m=e.north_m if e else 0.0,
-        east_m=e.east_m if e else 0.0,
-        psi_rad=e.psi_rad if e else 0.0,
-        u_m_s=e.u_m_s if e else 0.0,
-        s_m=m.s_m,
-        path_length_m=m.path_length_m,
-        cross_track_m=status.guidance.cross_track_m,
-        mission_state=m.state,
-        files_completed=status.bulk.files_completed,
-        bytes_delivered=status.bulk.bytes_delivered,
-        bytes_corrupted=status.bulk.bytes_corrupted,
-        bytes_lost=status.bulk.bytes_lost,
-        resumes=status.bulk.resumes,
-        optical_partner=status.optical.partner_id,
-        align_state=status.optical.align_state,
-        coord_rejected=status.coordination.rx_rejected_by_reason,
+    bulk = status.bulk
+    optical = status.optical
+    record = (
+        e.north_m if e else 0.0,
+        e.east_m if e else 0.0,
+        e.psi_rad if e else 0.0,
+        e.u_m_s if e else 0.0,
+        m.s_m,
+        m.path_length_m,
+        status.guidance.cross_track_m,
+        m.state,
+        optical.partner_id,
+        optical.align_state,
+        bulk.files_completed,
+        bulk.bytes_delivered,
+        bulk.bytes_corrupted,
+        bulk.bytes_lost,
+        bulk.resumes,
     )
+    return record, status.coordination.rx_rejected_by_reason

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import socket
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -77,6 +78,20 @@ MAX_MODEM_FRAME_BYTES = 0xFFFF
 # Optical modem, TICK: received frames and status as the acoustic modem's, between them the
 # photodiode readings: count, then each (time us, power dBm)
 _OPTICAL_POWER = struct.Struct("<Qd")
+# no modem frames (the count alone), the usual case
+_NO_FRAMES = _COUNT.pack(0)
+# the end of a DONE with no frame for either modem
+_NO_MODEM_TX = _NO_FRAMES + _NO_FRAMES
+# The fixed head of a DONE frame in one Struct (little-endian formats have no padding, so this
+# packs the same bytes as _LEN, _DONE, _BELIEF, _BELIEF_OPTICAL and _BELIEF_COORD_REJECTED in turn).
+_DONE_FRAME_HEAD = struct.Struct("<" + "".join(part.format.lstrip("<") for part in (
+    _LEN, _DONE, _BELIEF, _BELIEF_OPTICAL, _BELIEF_COORD_REJECTED)))
+_DONE_HEAD_PAYLOAD_BYTES = _DONE_FRAME_HEAD.size - _LEN.size
+# the same head without the length, as decode reads it: type, seq, CAN tx count, then the
+# belief's fields in its order (coord_rejected last, from _DONE_COORD_FIRST on)
+_DONE_PAYLOAD_HEAD = struct.Struct("<" + _DONE_FRAME_HEAD.format[len(_LEN.format):])
+_DONE_BELIEF_FIRST = 3
+_DONE_COORD_FIRST = _DONE_BELIEF_FIRST + len(_BELIEF.format) - 1 + len(_BELIEF_OPTICAL.format) - 1
 
 MAX_FRAME_BYTES = 1 << 20
 
@@ -254,22 +269,33 @@ def encode_hello(h: Hello) -> bytes:
 
 
 def encode_tick(t: Tick) -> bytes:
-    parts = [_TICK.pack(FRAME_TICK, t.seq, t.t_us, t.world_can_sender_id, t.world_can_tx_count, len(t.readings))]
-    parts.extend(_READING.pack(r.kind, r.t_us, *_reading_values(r)) for r in t.readings)
-    parts.append(_COUNT.pack(len(t.modem_rx)))
-    for rx in t.modem_rx:
-        parts.append(_MODEM_RX.pack(rx.rx_t_us, _checked_len(rx.data)))
-        parts.append(rx.data)
-    st = t.modem_status
-    parts.append(_MODEM_STATUS.pack(st.queue_len, st.sent, st.dropped))
-    _pack_modem_rx(parts, t.optical_rx)
-    parts.append(_COUNT.pack(len(t.optical_power)))
-    parts.extend(_OPTICAL_POWER.pack(p.t_us, p.power_dbm) for p in t.optical_power)
-    _pack_modem_status(parts, t.optical_status)
+    return encode_tick_values(t.seq, t.t_us, t.world_can_sender_id, t.world_can_tx_count, t.readings, t.modem_rx,
+                              t.modem_status, t.optical_rx, t.optical_power, t.optical_status)
+
+
+def encode_tick_values(seq: int, t_us: int, world_can_sender_id: int, world_can_tx_count: int,
+                       readings: Sequence[SensorSample], modem_rx: Sequence[ModemRx], modem_status: ModemStatus,
+                       optical_rx: Sequence[ModemRx], optical_power: Sequence[OpticalPower],
+                       optical_status: ModemStatus) -> bytes:
+    """The TICK frame of those fields, the bytes of ``encode_tick(Tick(...))``, from any sequences
+    (the world packs its pending lists without building a Tick)."""
+    parts = [_TICK.pack(FRAME_TICK, seq, t_us, world_can_sender_id, world_can_tx_count, len(readings))]
+    for r in readings:
+        parts.append(_READING.pack(r.kind, r.t_us, *_reading_values(r)))
+    _pack_modem_rx(parts, modem_rx)
+    _pack_modem_status(parts, modem_status)
+    _pack_modem_rx(parts, optical_rx)
+    parts.append(_COUNT.pack(len(optical_power)))
+    for p in optical_power:
+        parts.append(_OPTICAL_POWER.pack(p.t_us, p.power_dbm))
+    _pack_modem_status(parts, optical_status)
     return _frame(b"".join(parts))
 
 
-def _pack_modem_rx(parts: list[bytes], frames: tuple[ModemRx, ...]) -> None:
+def _pack_modem_rx(parts: list[bytes], frames: Sequence[ModemRx]) -> None:
+    if not frames:
+        parts.append(_NO_FRAMES)
+        return
     parts.append(_COUNT.pack(len(frames)))
     for rx in frames:
         parts.append(_MODEM_RX.pack(rx.rx_t_us, _checked_len(rx.data)))
@@ -295,7 +321,9 @@ def _pack_belief_coord(b: Belief) -> bytes:
         raise ValueError(f"belief's coord_rejected does not fit the lockstep record: {exc}") from None
 
 
-def _pack_modem_tx(frames: tuple[bytes, ...]) -> bytes:
+def _pack_modem_tx(frames: Sequence[bytes]) -> bytes:
+    if not frames:
+        return _NO_FRAMES
     return _COUNT.pack(len(frames)) + b"".join(_MODEM_TX.pack(_checked_len(f)) + f for f in frames)
 
 
@@ -318,6 +346,24 @@ def encode_done(d: Done) -> bytes:
     )
 
 
+def encode_done_values(seq: int, can_tx_count: int, record: Sequence[float | int], coord_rejected: Sequence[int],
+                       modem_tx: Sequence[bytes] = (), optical_tx: Sequence[bytes] = ()) -> bytes:
+    """The DONE frame of a belief given as its values, the bytes of ``encode_done(Done(seq,
+    can_tx_count, Belief(*record, coord_rejected=coord_rejected), modem_tx, optical_tx))``
+    without building either (the autopilot answers every tick). ``record``: the Belief's fields
+    before coord_rejected, in its order (which is the wire's)."""
+    try:
+        tx = _pack_modem_tx(modem_tx) + _pack_modem_tx(optical_tx)
+        head = _DONE_FRAME_HEAD.pack(_DONE_HEAD_PAYLOAD_BYTES + len(tx), FRAME_DONE, seq, can_tx_count, *record,
+                                     *coord_rejected)
+    except (struct.error, ValueError):
+        # Something does not fit (or a count is wrong): the reference encoder says what, as ever.
+        encode_done(Done(seq, can_tx_count, Belief(*record, coord_rejected=tuple(coord_rejected)),
+                         tuple(modem_tx), tuple(optical_tx)))
+        raise
+    return head + tx
+
+
 def encode_bye() -> bytes:
     return _frame(_BYE.pack(FRAME_BYE))
 
@@ -330,44 +376,9 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
     kind = payload[0]
     try:
         if kind == FRAME_TICK:
-            _, seq, t_us, sid, count, n = _TICK.unpack_from(payload, 0)
-            pos = _TICK.size
-            readings = []
-            for _i in range(n):
-                readings.append(_decode_reading(*_READING.unpack_from(payload, pos)))
-                pos += _READING.size
-            rx, pos = _unpack_modem_rx(payload, pos)
-            status, pos = _unpack_modem_status(payload, pos)
-            optical_rx, pos = _unpack_modem_rx(payload, pos)
-            (n_power,) = _COUNT.unpack_from(payload, pos)
-            pos += _COUNT.size
-            power = []
-            for _i in range(n_power):
-                p_t_us, p_dbm = _OPTICAL_POWER.unpack_from(payload, pos)
-                if not math.isfinite(p_dbm):
-                    raise ProtocolError(f"optical power reading {p_dbm} dBm is not a finite number")
-                power.append(OpticalPower(p_t_us, p_dbm))
-                pos += _OPTICAL_POWER.size
-            optical_status, pos = _unpack_modem_status(payload, pos)
-            if pos != len(payload):
-                raise ProtocolError(f"TICK length {len(payload)} != {pos}")
-            return Tick(seq, t_us, sid, count, tuple(readings), rx, status, optical_rx, tuple(power),
-                        optical_status)
+            return _decode_tick(payload)
         if kind == FRAME_DONE:
-            _, seq, count = _DONE.unpack_from(payload, 0)
-            pos = _DONE.size
-            belief_fields = _BELIEF.unpack_from(payload, pos)
-            pos += _BELIEF.size
-            optical_fields = _BELIEF_OPTICAL.unpack_from(payload, pos)
-            pos += _BELIEF_OPTICAL.size
-            coord_rejected = _BELIEF_COORD_REJECTED.unpack_from(payload, pos)
-            pos += _BELIEF_COORD_REJECTED.size
-            belief = Belief(*belief_fields, *optical_fields, coord_rejected=coord_rejected)
-            tx, pos = _unpack_modem_tx(payload, pos)
-            optical_tx, pos = _unpack_modem_tx(payload, pos)
-            if pos != len(payload):
-                raise ProtocolError(f"DONE length {len(payload)} != {pos}")
-            return Done(seq, count, belief, tx, optical_tx)
+            return _decode_done(payload)
         if kind == FRAME_HELLO:
             if len(payload) != _HELLO.size:
                 raise ProtocolError(f"HELLO length {len(payload)}")
@@ -384,6 +395,44 @@ def decode(payload: bytes) -> Hello | Tick | Done | None:
     raise ProtocolError(f"unknown lockstep frame type {kind}")
 
 
+def _decode_tick(payload: bytes) -> Tick:
+    _, seq, t_us, sid, count, n = _TICK.unpack_from(payload, 0)
+    pos = _TICK.size
+    readings = []
+    for _i in range(n):
+        readings.append(_decode_reading(*_READING.unpack_from(payload, pos)))
+        pos += _READING.size
+    rx, pos = _unpack_modem_rx(payload, pos)
+    status, pos = _unpack_modem_status(payload, pos)
+    optical_rx, pos = _unpack_modem_rx(payload, pos)
+    (n_power,) = _COUNT.unpack_from(payload, pos)
+    pos += _COUNT.size
+    power = []
+    for _i in range(n_power):
+        p_t_us, p_dbm = _OPTICAL_POWER.unpack_from(payload, pos)
+        if not math.isfinite(p_dbm):
+            raise ProtocolError(f"optical power reading {p_dbm} dBm is not a finite number")
+        power.append(OpticalPower(p_t_us, p_dbm))
+        pos += _OPTICAL_POWER.size
+    optical_status, pos = _unpack_modem_status(payload, pos)
+    if pos != len(payload):
+        raise ProtocolError(f"TICK length {len(payload)} != {pos}")
+    return Tick(seq, t_us, sid, count, tuple(readings), rx, status, optical_rx, tuple(power), optical_status)
+
+
+def _decode_done(payload: bytes) -> Done:
+    fields = _DONE_PAYLOAD_HEAD.unpack_from(payload, 0)
+    belief = Belief(*fields[_DONE_BELIEF_FIRST:_DONE_COORD_FIRST], fields[_DONE_COORD_FIRST:])
+    pos = _DONE_PAYLOAD_HEAD.size
+    if payload[pos:] == _NO_MODEM_TX:
+        return Done(fields[1], fields[2], belief)
+    tx, pos = _unpack_modem_tx(payload, pos)
+    optical_tx, pos = _unpack_modem_tx(payload, pos)
+    if pos != len(payload):
+        raise ProtocolError(f"DONE length {len(payload)} != {pos}")
+    return Done(fields[1], fields[2], belief, tx, optical_tx)
+
+
 def _unpack_modem_rx(payload: bytes, pos: int) -> tuple[tuple[ModemRx, ...], int]:
     (n_rx,) = _COUNT.unpack_from(payload, pos)
     pos += _COUNT.size
@@ -397,7 +446,21 @@ def _unpack_modem_rx(payload: bytes, pos: int) -> tuple[tuple[ModemRx, ...], int
 
 
 def _unpack_modem_status(payload: bytes, pos: int) -> tuple[ModemStatus, int]:
-    return ModemStatus(*_MODEM_STATUS.unpack_from(payload, pos)), pos + _MODEM_STATUS.size
+    fields = _MODEM_STATUS.unpack_from(payload, pos)
+    status = _status_cache.get(fields)
+    if status is None:
+        if len(_status_cache) >= _STATUS_CACHE_ENTRIES:
+            _status_cache.clear()
+        status = _status_cache[fields] = ModemStatus(*fields)
+    return status, pos + _MODEM_STATUS.size
+
+
+#: Decoded modem statuses by their wire fields: a status changes only when the modem sends or
+#: drops a frame, so most ticks repeat the last ones. A ModemStatus is frozen and equal to any
+#: other of the same fields, so sharing one is the same as building it again; never stale, the
+#: cache is only bounded (cleared when full).
+_status_cache: dict[tuple[int, int, int], ModemStatus] = {}
+_STATUS_CACHE_ENTRIES = 64
 
 
 def _unpack_modem_tx(payload: bytes, pos: int) -> tuple[tuple[bytes, ...], int]:

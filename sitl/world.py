@@ -359,17 +359,18 @@ class World:
         vb = self.vbus[ap.vehicle_index]
         ap.seq += 1
         ap.next_tick_us += ap.tick_period_us
-        tick = ls.Tick(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), tuple(ap.pending),
-                       tuple(ap.pending_modem), self.acoustic.status(ap.vehicle_index),
-                       optical_rx=tuple(ap.pending_optical), optical_power=tuple(ap.pending_optical_power),
-                       optical_status=(self.optical.status(ap.vehicle_index) if self.optical is not None
+        # Packed straight from the pending lists (the bytes of encode_tick of the same Tick).
+        frame = ls.encode_tick_values(ap.seq, t_us, _sender_id(vb.bus), _tx_count(vb.bus), ap.pending,
+                                      ap.pending_modem, self.acoustic.status(ap.vehicle_index),
+                                      ap.pending_optical, ap.pending_optical_power,
+                                      (self.optical.status(ap.vehicle_index) if self.optical is not None
                                        else ls.ModemStatus()))
         ap.pending.clear()
         ap.pending_modem.clear()
         ap.pending_optical.clear()
         ap.pending_optical_power.clear()
         try:
-            ap.link.send(ls.encode_tick(tick))
+            ap.link.send(frame)
             self.ticks_sent += 1
         except OSError as exc:
             # Dropped when its DONE is due, as when the send succeeds and the read fails: which

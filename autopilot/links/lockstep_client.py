@@ -43,5 +43,12 @@ class LockstepClient:
         acoustic (``modem_tx``) and optical (``optical_tx``) modems this tick."""
         self.link.send(ls.encode_done(ls.Done(seq, can_tx_count, belief, modem_tx, optical_tx)))
 
+    def done_values(self, seq: int, can_tx_count: int, record: tuple[float | int, ...],
+                    coord_rejected: tuple[int, ...], modem_tx: tuple[bytes, ...] = (),
+                    optical_tx: tuple[bytes, ...] = ()) -> None:
+        """``done`` with the belief as its values (autopilot.vehicle.belief_record): the same
+        bytes, without building the Belief and Done of every tick."""
+        self.link.send(ls.encode_done_values(seq, can_tx_count, record, coord_rejected, modem_tx, optical_tx))
+
     def close(self) -> None:
         self.link.close()
