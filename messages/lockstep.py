@@ -94,6 +94,8 @@ _DONE_BELIEF_FIRST = 3
 _DONE_COORD_FIRST = _DONE_BELIEF_FIRST + len(_BELIEF.format) - 1 + len(_BELIEF_OPTICAL.format) - 1
 
 MAX_FRAME_BYTES = 1 << 20
+# the most one socket read takes
+_RECV_BYTES = 65536
 
 
 class ProtocolError(RuntimeError):
@@ -509,9 +511,14 @@ class FramedSocket:
                     payload = bytes(self._buf[_LEN.size:_LEN.size + n])
                     del self._buf[:_LEN.size + n]
                     return decode(payload)
-            chunk = self.sock.recv(65536)
+            chunk = self.sock.recv(_RECV_BYTES)
             if not chunk:
                 raise PeerClosed("lockstep peer closed the connection")
+            if not self._buf and _LEN.size <= len(chunk) <= _LEN.size + MAX_FRAME_BYTES:
+                # In lockstep a chunk is mostly one whole frame: decode it without the buffer.
+                (n,) = _LEN.unpack_from(chunk, 0)
+                if len(chunk) == _LEN.size + n:
+                    return decode(chunk[_LEN.size:])
             self._buf += chunk
 
     def close(self) -> None:

@@ -90,6 +90,33 @@ def _f(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}f}"
 
 
+# A vehicle row's fields in fixed precision, as printf templates: "%.Nf" % x is the text of
+# _f(x, N) (both are Python's fixed-point float formatting) and "%s" % n that of the csv module
+# for an int. None of those texts holds a comma, quote or line break, so the csv module would
+# quote none of them and the row is these texts joined by commas (tests/test_run_log_rows.py).
+# The truth: t, state (6), current (2), thrust (2), rpm (2), commanded % (2)
+_TRUTH_ROW = ",".join(["%.2f"] + ["%.4f"] * 8 + ["%.3f"] * 2 + ["%.1f"] * 2 + ["%.2f"] * 2)
+# the belief: north, east, psi, u, s, cross-track, mission state; empty without a belief
+_BELIEF_ROW = ",".join(["%.4f"] * 4 + ["%.3f", "%.4f", "%s"])
+_NO_BELIEF_ROW = "," * 6
+# the truth cross-track (empty off the path), on a straight, autopilot alive, gamma
+_TRACK_ROW = "%.4f,%s,%s,%.6f\n"
+_NO_CROSS_TRACK_ROW = ",%s,%s,%.6f\n"
+
+
+def _vehicle_row(t_s: float, x: list[float], cur: tuple[float, float], thrust: list[float], rpm: list[float],
+                 cmd: list[float], b: ls.Belief | None, cross_m: float | None, straight: bool, alive: int,
+                 gamma: float) -> str:
+    """One line of vehicle_<i>.csv, the text csv.writer writes for the row of CSV_COLUMNS."""
+    truth = _TRUTH_ROW % (t_s, x[0], x[1], x[2], x[3], x[4], x[5], cur[0], cur[1],
+                          thrust[0], thrust[1], rpm[0], rpm[1], cmd[0], cmd[1])
+    belief = (_BELIEF_ROW % (b.north_m, b.east_m, b.psi_rad, b.u_m_s, b.s_m, b.cross_track_m, b.mission_state)
+              if b else _NO_BELIEF_ROW)
+    track = (_TRACK_ROW % (cross_m, int(straight), alive, gamma) if cross_m is not None
+             else _NO_CROSS_TRACK_ROW % (int(straight), alive, gamma))
+    return f"{truth},{belief},{track}"
+
+
 class RunLog:
     def __init__(self, out_dir: FsPath, vehicle_ids: list[int], paths: list[ReferencePath | None],
                  can_channel_labels: list[str], coord_converged_m: float = 1.0,
@@ -137,7 +164,7 @@ class RunLog:
         cur = snap.current_ne_m_s
         gammas: list[float] = []
         all_running = True
-        for i, w in enumerate(self._csv):
+        for i, f in enumerate(self._csv_files):
             x = snap.state[i]
             thrust, rpm, cmd = snap.thrust_N[i], snap.rpm[i], snap.commanded_percent[i]
             ap = autopilots.get(i)
@@ -156,17 +183,7 @@ class RunLog:
             gamma = self._gamma(track)
             gammas.append(gamma)
             all_running = all_running and running
-            w.writerow((
-                _f(t_s, 2), _f(x[0]), _f(x[1]), _f(x[2]), _f(x[3]), _f(x[4]), _f(x[5]),
-                _f(cur[0]), _f(cur[1]),
-                _f(thrust[0], 3), _f(thrust[1], 3), _f(rpm[0], 1), _f(rpm[1], 1),
-                _f(cmd[0], 2), _f(cmd[1], 2),
-                _f(b.north_m) if b else "", _f(b.east_m) if b else "", _f(b.psi_rad) if b else "",
-                _f(b.u_m_s) if b else "", _f(b.s_m, 3) if b else "", _f(b.cross_track_m) if b else "",
-                b.mission_state if b else "",
-                _f(cross_m) if cross_m is not None else "", int(straight), alive,
-                _f(gamma, 6),
-            ))
+            f.write(_vehicle_row(t_s, x, cur, thrust, rpm, cmd, b, cross_m, straight, alive, gamma))
         error_m = self.coordination.add(t_s, gammas, self._mean_length_m) if all_running and gammas else None
         self._fleet_csv.writerow((_f(t_s, 2), _f(error_m) if error_m is not None else ""))
 
