@@ -319,12 +319,11 @@ class LoopbackUdpBus(BusABC):
                     and math.isfinite(timestamp)):
                 self.rx_rejected += 1
                 return None
-            own = self._count_seq(sender_id, seq)
-            if own and not self.receive_own_messages:
+            is_rx = self._admit(sender_id, seq)
+            if is_rx is None:
                 return None
-            self.rx_count += 1
             return can.Message(timestamp=timestamp, arbitration_id=arbitration_id, is_extended_id=True, dlc=dlc,
-                               data=datagram[HEADER.size:], channel=self.channel, is_rx=not own)
+                               data=datagram[HEADER.size:], channel=self.channel, is_rx=is_rx)
         is_fd = bool(flags & FLAG_FD)
         is_remote = bool(flags & FLAG_REMOTE)
         is_extended = bool(flags & FLAG_EXTENDED)
@@ -344,10 +343,9 @@ class LoopbackUdpBus(BusABC):
             self.rx_rejected += 1
             return None
 
-        own = self._count_seq(sender_id, seq)
-        if own and not self.receive_own_messages:
+        is_rx = self._admit(sender_id, seq)
+        if is_rx is None:
             return None
-        self.rx_count += 1
         return can.Message(
             timestamp=timestamp,
             arbitration_id=arbitration_id,
@@ -360,16 +358,22 @@ class LoopbackUdpBus(BusABC):
             dlc=dlc,
             data=datagram[HEADER.size:],
             channel=self.channel,
-            is_rx=not own,
+            is_rx=is_rx,
         )
 
-    def _count_seq(self, sender_id: int, seq: int) -> bool:
-        """Note frame ``seq`` of ``sender_id`` (and any gap before it); whether it is our own."""
+    def _admit(self, sender_id: int, seq: int) -> bool | None:
+        """Note frame ``seq`` of ``sender_id`` (and any gap before it). None: our own echo, not
+        delivered (receive_own_messages off); else the frame counts as delivered and the value
+        is its ``is_rx`` (False for our own)."""
         highest = self._rx_highest_seq.get(sender_id, 0)
         if seq > highest:
             self.rx_gaps += seq - highest - 1
             self._rx_highest_seq[sender_id] = seq
-        return sender_id == self.sender_id
+        own = sender_id == self.sender_id
+        if own and not self.receive_own_messages:
+            return None
+        self.rx_count += 1
+        return not own
 
     def _recv_datagram(self, timeout: float | None, deadline: float | None) -> bytes | None:
         """One datagram, waiting at most until ``deadline`` (monotonic s); None on timeout."""
