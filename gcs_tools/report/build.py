@@ -10,6 +10,7 @@ page shows is what the tests check; each caption says what is drawn and from wha
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from gcs_tools.report import claims as cl
@@ -142,28 +143,24 @@ def build_report(run_dir: str | Path) -> Path:
     timeline = tl.link_timeline_table(run)
     bulk = tl.bulk_progress_table(run)
 
-    entries = [
-        FigureEntry("Fig. 5", _draw(fg.fig5_power, out, "fig5_power.png", power), _fig5_caption(power, run)),
-        FigureEntry("Fig. 6", _draw(fg.fig6_graph, out, "fig6_graph.png", graph), _fig6_caption(graph)),
-        FigureEntry("Fig. 7a", _draw(fg.fig7a_trajectories, out, "fig7a_trajectories.png", traj),
-                    _fig7a_caption(traj)),
-        FigureEntry("Fig. 7b", _draw(fg.fig7b_gamma, out, "fig7b_gamma.png", gamma_main, gamma_twin),
-                    _fig7b_caption(gamma_main, gamma_twin)),
+    jobs = [
+        ("Fig. 5", fg.fig5_power, "fig5_power.png", (power,), _fig5_caption(power, run)),
+        ("Fig. 6", fg.fig6_graph, "fig6_graph.png", (graph,), _fig6_caption(graph)),
+        ("Fig. 7a", fg.fig7a_trajectories, "fig7a_trajectories.png", (traj,), _fig7a_caption(traj)),
+        ("Fig. 7b", fg.fig7b_gamma, "fig7b_gamma.png", (gamma_main, gamma_twin),
+         _fig7b_caption(gamma_main, gamma_twin)),
     ]
-    for letter, pair, table in beams:
-        entries.append(FigureEntry(f"Fig. 8{letter}",
-                                   _draw(fg.fig8_beams, out, f"fig8{letter}_beams_{pair}.png", table),
-                                   _fig8_caption(letter, pair, table)))
-    entries += [
-        FigureEntry("Fig. 9", _draw(fg.fig9_misalignment, out, "fig9_misalignment.png", misalign),
-                    _fig9_caption(misalign)),
-        FigureEntry("Acoustic channel use",
-                    _draw(fg.acoustic_use, out, "acoustic_use.png", channel_main, channel_twin),
-                    _channel_caption(channel_main, channel_twin)),
-        FigureEntry("Optical link timeline", _draw(fg.link_timeline, out, "optical_timeline.png", timeline),
-                    _timeline_caption()),
-        FigureEntry("Bulk transfer", _draw(fg.bulk_progress, out, "bulk_progress.png", bulk), _bulk_caption(bulk)),
+    jobs += [(f"Fig. 8{letter}", fg.fig8_beams, f"fig8{letter}_beams_{pair}.png", (table,),
+              _fig8_caption(letter, pair, table)) for letter, pair, table in beams]
+    jobs += [
+        ("Fig. 9", fg.fig9_misalignment, "fig9_misalignment.png", (misalign,), _fig9_caption(misalign)),
+        ("Acoustic channel use", fg.acoustic_use, "acoustic_use.png", (channel_main, channel_twin),
+         _channel_caption(channel_main, channel_twin)),
+        ("Optical link timeline", fg.link_timeline, "optical_timeline.png", (timeline,), _timeline_caption()),
+        ("Bulk transfer", fg.bulk_progress, "bulk_progress.png", (bulk,), _bulk_caption(bulk)),
     ]
+    _draw_all([(fn, out / name, tables) for _, fn, name, tables, _ in jobs])
+    entries = [FigureEntry(title, f"{FIGURES_DIR}/{name}", caption) for title, _, name, _, caption in jobs]
     runs = (run, rough, periodic)
     rows = mt.metrics_table(runs)
     claims = cl.paper_claims(run, periodic, misalign, power)
@@ -179,6 +176,6 @@ def build_report(run_dir: str | Path) -> Path:
     return page
 
 
-def _draw(fn, out: Path, name: str, *tables) -> str:
-    fn(*tables, out / name)
-    return f"{FIGURES_DIR}/{name}"
+def _draw_all(jobs: list[tuple[Callable[..., Path], Path, tuple]]) -> None:
+    for fn, path, tables in jobs:
+        fn(*tables, path)

@@ -280,20 +280,23 @@ def acoustic_use(main: ChannelUseTable, twin: ChannelUseTable | None, path: Path
             _empty(bottom, NO_BASELINE)
             top.set_title(title, fontsize=9)
             continue
-        left, width = table.bin_edges_s[:-1], np.diff(table.bin_edges_s)
-        base = np.zeros(len(left))
+        # Stacked histograms as filled stairs: one artist per series, where bars drew one
+        # rectangle per bin (thousands per panel, most of the page's drawing time).
+        edges = table.bin_edges_s
+        width_s = float(edges[1] - edges[0])
+        base = np.zeros(len(edges) - 1)
         for vid, counts in table.tx_per_vehicle.items():
-            top.bar(left, counts, width, bottom=base, align="edge", color=_color(vid), label=f"vehicle {vid}")
+            top.stairs(base + counts, edges, baseline=base, fill=True, color=_color(vid), label=f"vehicle {vid}")
             base = base + counts
-        top.set_title(f"{title} ({table.comms}): transmissions per {width[0]:.0f} s", fontsize=9)
+        top.set_title(f"{title} ({table.comms}): transmissions per {width_s:.0f} s", fontsize=9)
         top.set_ylabel("frames sent")
         top.legend(fontsize=7)
-        bottom.stairs(table.airtime_percent, table.bin_edges_s, color="k", label="airtime %")
+        bottom.stairs(table.airtime_percent, edges, color="k", label="airtime %")
         twin_ax = bottom.twinx()
-        twin_ax.bar(left, table.lost_receptions, width, align="edge", color="tab:red", alpha=0.4,
-                    label="receptions missed")
-        twin_ax.bar(left, table.refused, width, bottom=table.lost_receptions, align="edge", color="tab:purple",
-                    alpha=0.4, label="refused by modem")
+        twin_ax.stairs(table.lost_receptions, edges, fill=True, color="tab:red", alpha=0.4,
+                       label="receptions missed")
+        twin_ax.stairs(table.lost_receptions + table.refused, edges, baseline=table.lost_receptions, fill=True,
+                       color="tab:purple", alpha=0.4, label="refused by modem")
         twin_ax.set_ylabel("frames lost")
         twin_ax.legend(fontsize=7, loc="upper right")
         bottom.set_ylabel("channel airtime (%)")

@@ -54,8 +54,17 @@ def read_table(path: Path) -> Table:
         if name in TEXT_COLUMNS:
             table[name] = np.array(cells, dtype=str)
         else:
-            table[name] = np.array([_number(c) for c in cells], dtype=float)
+            table[name] = _numbers(cells)
     return table
+
+
+def _numbers(cells: tuple[str, ...]) -> np.ndarray:
+    try:
+        # numpy parses a column of plain numbers (and "inf", "nan") in one pass ...
+        return np.array(cells, dtype=float)
+    except ValueError:
+        # ... and a column with an empty or unparsable cell goes cell by cell.
+        return np.array([_number(c) for c in cells], dtype=float)
 
 
 def _number(cell: str) -> float:
