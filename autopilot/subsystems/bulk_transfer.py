@@ -242,7 +242,6 @@ class BulkTransfer:
         # status is built again only when something in it changed, not at every tick.
         self._status: BulkStatus | None = None
         self._status_stale = True
-        self._last_values: tuple | None = None  # the fields of self._status
         self._status_at: tuple = ()  # the time, link window and receptions it was checked at
         self._handled: set[int] = set()  # partners whose client handled a reply this tick
 
@@ -285,9 +284,7 @@ class BulkTransfer:
         links_up = self.links.links_up(self._now_s, window_s)
         last = self._status
         if self._status_stale or last is None or last.link_up != link_up or last.links_up != links_up:
-            values = self._status_values(link_up, links_up)
-            if values != self._last_values:  # most task runs change none of them
-                self._status, self._last_values = BulkStatus(*values), values
+            self._status = BulkStatus(*self._status_values(link_up, links_up))
             self._status_stale = False
         return self._status
 
