@@ -52,9 +52,12 @@ def test_the_paper_scenario_serves_each_pair_on_the_lane_where_it_is_abreast():
 
     from sitl.scenario import load_scenario
 
-    paper = Path(__file__).resolve().parents[1] / "sitl" / "scenarios" / "paper.toml"
-    assert load_scenario(paper).optical_plans() == {
-        1: [PlanEntry(2, 0, 0)], 2: [PlanEntry(1, 0, 0), PlanEntry(3, 6, 6)], 3: [PlanEntry(2, 6, 6)]}
+    paper = load_scenario(Path(__file__).resolve().parents[1] / "sitl" / "scenarios" / "paper.toml")
+    # A lane and the crossing after it are two legs: the last lane is leg 2 (lanes - 1).
+    last = 2 * (paper.lawnmower.legs - 1)
+    assert paper.lawnmower.legs % 2 == 1   # an even number of U-turns: abreast again on the last lane
+    assert paper.optical_plans() == {
+        1: [PlanEntry(2, 0, 0)], 2: [PlanEntry(1, 0, 0), PlanEntry(3, last, last)], 3: [PlanEntry(2, last, last)]}
 
 
 @pytest.mark.parametrize("table, error", [
