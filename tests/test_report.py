@@ -170,3 +170,15 @@ def test_bad_input_is_one_line_on_stderr_and_exit_1(tmp_path, capsys, make):
     err = capsys.readouterr().err
     assert err.startswith("python -m gcs_tools.report: ") and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_figures_drawn_on_the_fork_pool_are_the_bytes_drawn_in_one_process(run_dir, page, monkeypatch):
+    from gcs_tools.report import build
+
+    if (build.os.cpu_count() or 1) < 2 or build.threading.active_count() > 1:
+        pytest.skip("the page fixture was drawn in one process: one core, or other threads")
+    pooled = {p.name: p.read_bytes() for p in (run_dir / "figures").glob("*.png")}
+    monkeypatch.setattr(build.os, "cpu_count", lambda: 1)   # one worker: drawn in this process
+    build.build_report(run_dir)
+    serial = {p.name: p.read_bytes() for p in (run_dir / "figures").glob("*.png")}
+    assert len(pooled) >= 10 and pooled == serial
