@@ -173,10 +173,26 @@ def test_bad_input_is_one_line_on_stderr_and_exit_1(tmp_path, capsys, make):
 
 
 def test_figures_drawn_on_the_fork_pool_are_the_bytes_drawn_in_one_process(run_dir, page, monkeypatch):
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
     from gcs_tools.report import build
 
-    if (build.os.cpu_count() or 1) < 2 or build.threading.active_count() > 1:
-        pytest.skip("the page fixture was drawn in one process: one core, or other threads")
+    if (os.cpu_count() or 1) < 2:
+        pytest.skip("one core: the page is always drawn in one process")
+    # A process of its own has no other threads, so it draws on the pool (this one may not);
+    # it counts the pools it opened.
+    code = ("import sys\nfrom gcs_tools.report import build\nopened = []\n"
+            "class Counted(build.ProcessPoolExecutor):\n"
+            "    def __init__(self, *args, **kwargs):\n"
+            "        opened.append(1)\n        super().__init__(*args, **kwargs)\n"
+            "build.ProcessPoolExecutor = Counted\nbuild.build_report(sys.argv[1])\nprint(len(opened))")
+    proc = subprocess.run([sys.executable, "-c", code, str(run_dir)], capture_output=True, text=True,
+                          timeout=120, cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "1"
     pooled = {p.name: p.read_bytes() for p in (run_dir / "figures").glob("*.png")}
     monkeypatch.setattr(build.os, "cpu_count", lambda: 1)   # one worker: drawn in this process
     build.build_report(run_dir)

@@ -10,6 +10,7 @@ mission the reboot is refused unless forced, and the forced one resumes the miss
 
 from __future__ import annotations
 
+import socket
 import time
 
 import pytest
@@ -42,6 +43,8 @@ STEP_TIMEOUT_S = 5.0
 REBOOT_WAIT_S = 60.0
 HEARTBEAT_PERIOD_SIM_S = 1.0 / DEFAULT_STREAM_RATES_HZ["HEARTBEAT"]
 GCS_HEARTBEAT_EVERY_S = 0.2
+#: the test ground station's UDP receive buffer, bytes (see _ground_station)
+GCS_RECEIVE_BUFFER_BYTES = 4 * 1024 * 1024
 NEW_TOLERANCE_M = 1.75
 
 
@@ -68,6 +71,24 @@ def test_a_killed_autopilot_restarts_and_carries_on_its_cooperative_mission(tmp_
     late = [float(r["coordination_error_m"]) for r in fleet_rows
             if float(r["t_s"]) >= RESTART_AT_S + RECONVERGE_WITHIN_S and r["coordination_error_m"]]
     assert late and max(late) < RECONVERGED_M
+
+
+def _ground_station(port: int):
+    """A pymavlink ground station talking to the vehicle at ``port``, with room for the
+    telemetry that piles up while the test sleeps (at 20x real time the vehicle streams about
+    500 frames a wall second, enough to fill the default receive buffer in under a second and
+    drop the COMMAND_ACK the test then waits for). The kernel caps the buffer at
+    net.core.rmem_max; draining before each command (_drain) does not depend on it."""
+    conn = mavutil.mavlink_connection(f"udpout:{LOOPBACK_HOST}:{port}", source_system=254,
+                                      source_component=mav.MAV_COMP_ID_MISSIONPLANNER, dialect="common")
+    conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, GCS_RECEIVE_BUFFER_BYTES)
+    return conn
+
+
+def _drain(conn) -> None:
+    """Read what piled up, so that the answer to the next command finds room."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
 
 
 def _recv_until(conn, kind: str, deadline_s: float, heartbeat_to=None):
@@ -136,8 +157,7 @@ def _coop_heartbeat(conn, vehicle: int, deadline_s: float):
 def test_a_reboot_in_a_running_mission_is_refused_unless_forced_and_the_mission_resumes(tmp_path):
     sc = scenario(speedup=MISSION_SPEEDUP, duration_s=MISSION_RUN_S, can_port_base=41600, mavlink_port_base=21600)
     with BackgroundFleet(sc, tmp_path / "run") as f:
-        conn = mavutil.mavlink_connection(f"udpout:{LOOPBACK_HOST}:{f.port(REBOOTED)}", source_system=254,
-                                          source_component=mav.MAV_COMP_ID_MISSIONPLANNER, dialect="common")
+        conn = _ground_station(f.port(REBOOTED))
         try:
             deadline = time.monotonic() + REBOOT_WAIT_S
             assert _coop_heartbeat(conn, REBOOTED, deadline) is not None
@@ -146,6 +166,7 @@ def test_a_reboot_in_a_running_mission_is_refused_unless_forced_and_the_mission_
                 time.sleep(GCS_HEARTBEAT_EVERY_S)  # the mission runs
             results = []
             for force in (0.0, REBOOT_FORCE_MAGIC):
+                _drain(conn)
                 conn.mav.command_long_send(REBOOTED, mav.MAV_COMP_ID_AUTOPILOT1, mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN,
                                            0, 1, 0, 0, 0, 0, force, 0)
                 ack = None
