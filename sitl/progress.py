@@ -25,6 +25,7 @@ module keeps no clock of its own.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import TextIO
 
@@ -36,6 +37,10 @@ PROGRESS_PERIOD_S = 10.0
 PLAIN_LINES_PER_RUN = 10
 #: Least wall time between two redraws of the live bar, s.
 REFRESH_S = 0.5
+#: Width of the live bar, in columns, on a terminal that reports no size ...
+FALLBACK_COLUMNS = 120
+#: ... and its height in rows (tqdm hides a bar below the last row it knows of).
+FALLBACK_ROWS = 24
 PERCENT = 100.0
 #: Vehicles named in "down ..." at most (then "+k"), so that a line stays a line.
 NAMED_VEHICLES_MAX = 3
@@ -89,6 +94,13 @@ class ProgressSample:
         return "  ".join(words)
 
 
+def _reports_zero_size(stream: TextIO) -> bool:
+    try:
+        return os.get_terminal_size(stream.fileno()).columns == 0
+    except (AttributeError, ValueError, OSError):   # no file descriptor, or not a terminal
+        return False
+
+
 class ProgressDisplay:
     """Shows :class:`ProgressSample` s on ``stream``; ``close()`` ends the bar (or line)."""
 
@@ -103,9 +115,12 @@ class ProgressDisplay:
         self._next_plain_s = self._plain_period_s
         self._last: ProgressSample | None = None
         if self.live:
+            # A terminal that reports no size (a pty nobody sized, as `script` makes without a
+            # terminal of its own) would get an empty bar: give it a fixed width instead.
+            width = ({"ncols": FALLBACK_COLUMNS, "nrows": FALLBACK_ROWS} if _reports_zero_size(stream)
+                     else {"dynamic_ncols": True})
             self._bar = tqdm(total=self.duration_s, file=stream, unit="sim s", mininterval=REFRESH_S,
-                             dynamic_ncols=True, leave=True,
-                             bar_format="{l_bar}{bar}| t={n:.0f}/{total:.0f} s {postfix}")
+                             leave=True, bar_format="{l_bar}{bar}| t={n:.0f}/{total:.0f} s {postfix}", **width)
 
     def update(self, sample: ProgressSample) -> None:
         self._last = sample

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import io
+import os
+import select
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -53,6 +58,27 @@ def test_a_terminal_gets_one_bar_redrawn_in_place():
     assert "fleet: a warning" in text
     assert "t=200/200 s" in text and "optical up 1/3" in text
     assert text.count("\n") <= 3                  # the bar, the warning, the bar left at the end
+
+
+def test_a_terminal_that_reports_no_size_still_gets_the_bar():
+    """A launcher whose stderr is a pty nobody sized (0 x 0, as `script` makes without a
+    terminal of its own) draws the bar at a fixed size."""
+    master, slave = os.openpty()                  # a new pty is 0 x 0 until someone sizes it
+    code = ("import sys\nfrom sitl.progress import ProgressDisplay\nfrom tests.test_progress import sample\n"
+            "d = ProgressDisplay(sys.stderr, duration_s=200.0)\nassert d.live\n"
+            "[d.update(sample(10.0 * k)) for k in range(1, 21)]\nd.close()")
+    try:
+        assert os.get_terminal_size(slave).columns == 0
+        proc = subprocess.run([sys.executable, "-c", code], stderr=slave, stdout=subprocess.PIPE, timeout=60,
+                              cwd=Path(__file__).resolve().parents[1])
+        text = b""
+        while select.select([master], [], [], 0.0)[0]:
+            text += os.read(master, 65536)
+    finally:
+        os.close(master)
+        os.close(slave)
+    assert proc.returncode == 0, text
+    assert b"t=200/200 s" in text and b"optical up 1/3" in text
 
 
 def test_bad_duration_is_refused():
