@@ -96,9 +96,10 @@ class ProgressSample:
 
 def _reports_zero_size(stream: TextIO) -> bool:
     try:
-        return os.get_terminal_size(stream.fileno()).columns == 0
+        size = os.get_terminal_size(stream.fileno())
     except (AttributeError, ValueError, OSError):   # no file descriptor, or not a terminal
         return False
+    return size.columns == 0 or size.lines == 0
 
 
 class ProgressDisplay:
@@ -116,7 +117,7 @@ class ProgressDisplay:
         self._last: ProgressSample | None = None
         if self.live:
             # A terminal that reports no size (a pty nobody sized, as `script` makes without a
-            # terminal of its own) would get an empty bar: give it a fixed width instead.
+            # terminal of its own) would get an empty or hidden bar: give it a fixed size instead.
             width = ({"ncols": FALLBACK_COLUMNS, "nrows": FALLBACK_ROWS} if _reports_zero_size(stream)
                      else {"dynamic_ncols": True})
             self._bar = tqdm(total=self.duration_s, file=stream, unit="sim s", mininterval=REFRESH_S,

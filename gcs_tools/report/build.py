@@ -196,14 +196,14 @@ def _draw_all(jobs: list[tuple[Callable[..., Path], Path, tuple]]) -> None:
     the same either way; the page of a demo run takes 6.8 s instead of 8.5 on 2 cores."""
     global _JOBS
     workers = min(len(jobs), os.cpu_count() or 1)
+    # Fork only a process without other threads (one of them could hold a lock the child
+    # would then wait on forever).
+    if workers <= 1 or threading.active_count() > 1 or "fork" not in mp.get_all_start_methods():
+        for fn, path, tables in jobs:
+            fn(*tables, path)
+        return
     _JOBS = jobs
     try:
-        # Fork only a process without other threads (one of them could hold a lock the child
-        # would then wait on forever).
-        if workers <= 1 or threading.active_count() > 1 or "fork" not in mp.get_all_start_methods():
-            for index in range(len(jobs)):
-                _draw_job(index)
-            return
         with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
             list(pool.map(_draw_job, range(len(jobs))))
     finally:

@@ -73,13 +73,13 @@ def test_a_killed_autopilot_restarts_and_carries_on_its_cooperative_mission(tmp_
     assert late and max(late) < RECONVERGED_M
 
 
-def _ground_station(port: int):
+def _ground_station(port: int, source_system: int = 254):
     """A pymavlink ground station talking to the vehicle at ``port``, with room for the
     telemetry that piles up while the test sleeps (at 20x real time the vehicle streams about
     500 frames a wall second, enough to fill the default receive buffer in under a second and
     drop the COMMAND_ACK the test then waits for). The kernel caps the buffer at
     net.core.rmem_max; draining before each command (_drain) does not depend on it."""
-    conn = mavutil.mavlink_connection(f"udpout:{LOOPBACK_HOST}:{port}", source_system=254,
+    conn = mavutil.mavlink_connection(f"udpout:{LOOPBACK_HOST}:{port}", source_system=source_system,
                                       source_component=mav.MAV_COMP_ID_MISSIONPLANNER, dialect="common")
     conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, GCS_RECEIVE_BUFFER_BYTES)
     return conn
@@ -109,8 +109,7 @@ def test_a_parameter_holds_across_a_reboot_over_mavlink(tmp_path):
                   can_port_base=41700, mavlink_port_base=21700)
     vehicle = 1
     with BackgroundFleet(sc, tmp_path / "run") as f:
-        conn = mavutil.mavlink_connection(f"udpout:{LOOPBACK_HOST}:{f.port(vehicle)}", source_system=255,
-                                          source_component=mav.MAV_COMP_ID_MISSIONPLANNER, dialect="common")
+        conn = _ground_station(f.port(vehicle), source_system=255)
         try:
             deadline = time.monotonic() + REBOOT_WAIT_S
             assert _recv_until(conn, "HEARTBEAT", deadline, heartbeat_to=vehicle) is not None
