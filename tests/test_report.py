@@ -198,3 +198,19 @@ def test_figures_drawn_on_the_fork_pool_are_the_bytes_drawn_in_one_process(run_d
     build.build_report(run_dir)
     serial = {p.name: p.read_bytes() for p in (run_dir / "figures").glob("*.png")}
     assert len(pooled) >= 10 and pooled == serial
+
+
+def test_the_page_is_the_same_bytes_however_the_run_folder_is_named_or_moved(run_dir, tmp_path, monkeypatch):
+    """The command rebuilds the demo's page from the run folder alone: the same bytes from an
+    absolute path, a relative one, or a copy of the folder somewhere else."""
+    assert main([str(run_dir.resolve())]) == 0
+    absolute = (run_dir / "report.html").read_bytes()
+    monkeypatch.chdir(run_dir.parent)
+    assert main([run_dir.name]) == 0
+    assert (run_dir / "report.html").read_bytes() == absolute
+    moved = tmp_path / "elsewhere" / run_dir.name
+    shutil.copytree(run_dir, moved)
+    assert main([str(moved)]) == 0
+    assert (moved / "report.html").read_bytes() == absolute
+    assert str(run_dir.parent) not in absolute.decode()      # no path outside the folder
+    assert b"twins/rough" in absolute and b"twins/periodic" in absolute

@@ -168,12 +168,14 @@ def build_report(run_dir: str | Path) -> Path:
     runs = (run, rough, periodic)
     rows = mt.metrics_table(runs)
     claims = cl.paper_claims(run, periodic, misalign, power)
-    meta = [("run folder", str(run.path)), ("seed", str(run.report.get("seed", "?"))),
+    # Folder names, not the path RUN was given as: the page is the same bytes however RUN is
+    # spelled, and wherever the folder is moved (its figures are relative links too).
+    meta = [("run folder", run.path.resolve().name), ("seed", str(run.report.get("seed", "?"))),
             ("acoustic comms", str(run.report.get("comms", "?"))),
             ("simulated time", f"{float(run.report.get('sim_time_s') or 0.0):.1f} s"),
             ("vehicles", ", ".join(str(v) for v in run.vehicle_ids)),
-            ("rough twin", str(rough.path) if rough else "no baseline run"),
-            ("periodic twin", str(periodic.path) if periodic else "no baseline run")]
+            ("rough twin", _inside(rough, run) if rough else "no baseline run"),
+            ("periodic twin", _inside(periodic, run) if periodic else "no baseline run")]
     page = run.path / PAGE_NAME
     page.write_text(render_page(f"MEDUSA fleet run report: {run.path.name}", meta, entries, rows,
                                 [r is not None for r in runs], claims), encoding="utf-8")
@@ -208,3 +210,8 @@ def _draw_all(jobs: list[tuple[Callable[..., Path], Path, tuple]]) -> None:
             list(pool.map(_draw_job, range(len(jobs))))
     finally:
         _JOBS = []
+
+
+def _inside(twin: RunFolder, run: RunFolder) -> str:
+    """Where the twin sits, relative to the run folder (e.g. ``twins/rough``)."""
+    return twin.path.relative_to(run.path).as_posix()   # load_twins joins it to run.path
