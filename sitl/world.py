@@ -231,6 +231,8 @@ class World:
     def attach(self, endpoint: AutopilotEndpoint) -> None:
         # Kept in vehicle order, not in the order the autopilots said HELLO (a wall-clock
         # race): the world serves them in this order, and so logs their acoustic frames in it.
+        # The outstanding ticks are entered in this order too, at simulated times, so one sort
+        # here makes every later order a function of the seed.
         self.autopilots[endpoint.vehicle_index] = endpoint
         self.autopilots = dict(sorted(self.autopilots.items()))
 
@@ -263,7 +265,7 @@ class World:
 
     def finish(self) -> None:
         """Collect every tick still outstanding and write the last log row."""
-        for index in sorted(self._outstanding):
+        for index in list(self._outstanding):
             ap, tick_t_us = self._outstanding.pop(index)
             self._collect(ap, tick_t_us)
         self._flush_deferred_rows()
@@ -272,8 +274,7 @@ class World:
     def step(self) -> None:
         t_us = self.t_us
         # DONE of a pipelined tick is needed before that autopilot's next tick, not sooner.
-        for index in sorted(self._outstanding):  # vehicle order, whatever order they were sent in
-            ap, tick_t_us = self._outstanding[index]
+        for index, (ap, tick_t_us) in list(self._outstanding.items()):
             if t_us >= tick_t_us + ap.tick_period_us:
                 del self._outstanding[index]
                 self._collect(ap, tick_t_us)

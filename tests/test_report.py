@@ -4,12 +4,17 @@ each figure is drawn from, checked against the run, and the page the command wri
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from gcs_tools.report import build
 from gcs_tools.report import claims as cl
 from gcs_tools.report import tables_links as tl
 from gcs_tools.report import tables_motion as tm
@@ -173,13 +178,6 @@ def test_bad_input_is_one_line_on_stderr_and_exit_1(tmp_path, capsys, make):
 
 
 def test_figures_drawn_on_the_fork_pool_are_the_bytes_drawn_in_one_process(run_dir, page, monkeypatch):
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    from gcs_tools.report import build
-
     if (os.cpu_count() or 1) < 2:
         pytest.skip("one core: the page is always drawn in one process")
     # A process of its own has no other threads, so it draws on the pool (this one may not);

@@ -169,7 +169,8 @@ def build_report(run_dir: str | Path) -> Path:
     rows = mt.metrics_table(runs)
     claims = cl.paper_claims(run, periodic, misalign, power)
     # Folder names, not the path RUN was given as: the page is the same bytes however RUN is
-    # spelled, and wherever the folder is moved (its figures are relative links too).
+    # spelled, and wherever the folder is moved (its figures are relative links too). Resolved
+    # first, since "." has no name.
     meta = [("run folder", run.path.resolve().name), ("seed", str(run.report.get("seed", "?"))),
             ("acoustic comms", str(run.report.get("comms", "?"))),
             ("simulated time", f"{float(run.report.get('sim_time_s') or 0.0):.1f} s"),

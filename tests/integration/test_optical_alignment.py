@@ -25,7 +25,7 @@ from .fleet_helpers import read_csv, scenario
 
 PAPER = Path(__file__).resolve().parents[2] / "sitl" / "scenarios" / "paper.toml"
 #: The paper scenario's first lane alone, where pair 1-2 sails abreast 1.2 m apart (the
-#: full mission, 1400 simulated seconds, is measured by hand: see the README's figures).
+#: full mission, 865 simulated seconds, is measured by hand: see the README's figures).
 #: Long enough that the start, from rest, is a small part of the in-range time: the
 #: neighbours' gamma estimates run ahead of the accelerating vehicles for about 12 s there.
 LANES = 1
